@@ -30,6 +30,7 @@ def tiny_config(root: str) -> dict:
         "sfm": {"min_points": 100},
         "registration": {"min_inliers": 8, "min_train_images": 2},
         "training": {"xfeat": {"steps": 6}, "val_every": 3, "batch_size": 4},
+        "sweeps": {"seeds": [0], "ablation": {}, "shots": [4], "shots_method": "ours"},
     }
 
 
@@ -80,6 +81,20 @@ def test_changing_one_weight_reruns_only_that_methods_chain(run):
     assert jobs.pop("total") == sum(jobs.values())
     assert jobs == {"adapt": 1, "adapted_query_features": 1, "query_matches": 1, "localize": 1, "evaluate": 1,
                     "recall_table": 1, "report_recall": 1, "report_training": 1, "all": 1}
+
+
+def test_shots_sweep_trains_on_the_subset_and_reuses_the_main_runs(run):
+    work, cfg = run
+    r = snakemake(work, cfg, "results/tiny/shots.csv", dry_run=False)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    out = r.stdout + r.stderr
+    assert "rule adapt:" in out and "wildcards: dataset=tiny, trained=ours-shots4, condition=night" in out
+    assert "trained=ours," not in out  # the 6-shot point is the main run, not retrained
+    shots = pd.read_csv(work / "results" / "tiny" / "shots.csv")
+    assert list(dict.fromkeys(zip(shots.method, shots.shots))) == [("pretrained", 0), ("ours", 4), ("ours", 6)]
+    log = (work / "results" / "tiny" / "logs" / "adapt-ours-shots4-night.log").read_text()
+    assert "4 shots:" in log
+    assert (work / "results" / "tiny" / "adaptation" / "loss_statistics" / "shots4" / "night.csv").exists()
 
 
 def test_map_points_lie_on_the_rendered_surfaces(run):

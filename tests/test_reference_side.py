@@ -50,6 +50,35 @@ def test_mutual_nearest_neighbours_is_symmetric():
     assert (strict >= 0).sum() < (m0 >= 0).sum() and torch.all(s0[strict >= 0] >= 0.99)
 
 
+def test_matchers_equal_their_definitions_on_every_row():
+    """Both matchers restrict the reverse search to the columns chosen from desc0's side;
+    the result must equal the full two-way definition written out in numpy."""
+    from adaptloc.matching import sift_ratio_matches
+
+    rng = np.random.default_rng(3)
+    for n, m in ((300, 250), (1, 5), (40, 2)):
+        a = rng.random((n, 32)).astype(np.float32)
+        b = np.concatenate([a[: min(n, m) // 2] + 0.05 * rng.random((min(n, m) // 2, 32)), rng.random((m - min(n, m) // 2, 32))]).astype(np.float32)
+        an, bn = a / np.linalg.norm(a, axis=1, keepdims=True), b / np.linalg.norm(b, axis=1, keepdims=True)
+        sim = an @ bn.T
+        nn0, nn1 = sim.argmax(1), sim.argmax(0)
+        expected = np.where(nn1[nn0] == np.arange(n), nn0, -1)
+        assert np.array_equal(mutual_nearest_neighbours(torch.from_numpy(an), torch.from_numpy(bn))[0].numpy(), expected)
+
+        dist = np.arccos(np.clip(sim, -1, 1))
+
+        def one_way(d):
+            order = np.argsort(d, axis=1)
+            best, second = np.take_along_axis(d, order[:, :1], 1)[:, 0], np.take_along_axis(d, order[:, 1:2], 1)[:, 0]
+            return np.where((best <= 0.7) & (best < 0.8 * second), order[:, 0], -1)
+
+        if n < 2 or m < 2:
+            continue
+        m01, m10 = one_way(dist), one_way(dist.T)
+        expected = np.where((m01 >= 0) & (m10[np.maximum(m01, 0)] == np.arange(n)), m01, -1)
+        assert np.array_equal(sift_ratio_matches(torch.from_numpy(a), torch.from_numpy(b))[0].numpy(), expected)
+
+
 def test_pairs_need_overlapping_frusta():
     away = Pose.from_center(np.diag([-1.0, 1, -1]), [0, 0, 0])  # same place, looking backwards
     views = [View("a.jpg", CAMERA, Pose.from_center(np.eye(3), [0, 0, 0])),

@@ -17,6 +17,21 @@ def test_dry_run_of_the_demo_with_the_project_config(tmp_path):
         assert f"rule {rule}:" in r.stdout + r.stderr
 
 
+def test_sweeps_are_their_own_targets(tmp_path):
+    """`all` trains no sweep method; seeds.csv adds the two extra seeds of each trained
+    method; ablation.csv the four default loss combinations."""
+    out = {}
+    for target in ("all", "results/demo/seeds.csv", "results/demo/ablation.csv"):
+        r = snakemake(tmp_path, PROJECT / "config.yaml", target)
+        assert r.returncode == 0, r.stderr
+        out[target] = r.stdout + r.stderr
+    assert out["all"].count("rule adapt:") == 2
+    assert out["results/demo/seeds.csv"].count("rule adapt:") == 6
+    assert "trained=ours-seed2," in out["results/demo/seeds.csv"] and "trained=ours-seed0," not in out["results/demo/seeds.csv"]
+    assert out["results/demo/ablation.csv"].count("rule adapt:") == 6
+    assert "trained=corres+vw_coral+cd_sos," in out["results/demo/ablation.csv"]
+
+
 def test_dry_run_on_an_aachen_layout(tmp_path):
     write_aachen_layout(tmp_path / "datasets" / "aachen")
     cfg = write_config(tmp_path / "config.yaml", {"datasets": {"aachen": {"type": "aachen", "root": "datasets/aachen"}}})

@@ -12,6 +12,8 @@ from .backbones import build_backbone
 from .correspondences import read_correspondences
 from .datasets import load_dataset
 from .losses import LOSSES, auto_weight
+from .splits import read_split
+from .sweeps import shot_subset
 from .training import TargetCache, TrainingOptions, load_pairs, loss_statistics, resolve_weights, train
 
 
@@ -20,10 +22,13 @@ def training_options(options: dict) -> TrainingOptions:
     return TrainingOptions(**{k: v for k, v in options.items() if k in known})
 
 
-def _prepare(dataset: dict, backbone_name: str, backbone_options: dict, device: str, correspondences: Path, features: Path):
+def _prepare(dataset: dict, backbone_name: str, backbone_options: dict, device: str, correspondences: Path, features: Path,
+             training: dict, split: Path | None):
     ds = load_dataset(**dataset)
     backbone = build_backbone(backbone_name, backbone_options, device)
     pairs = read_correspondences(correspondences)
+    if training.get("shots"):
+        pairs = few_shot_pairs(pairs, split, training["shots"], training["shots_seed"])
     cache = TargetCache(backbone, ds.image_root, [p.target for p in pairs])
     train_pairs = load_pairs([p for p in pairs if p.split == "train"], features, cache, backbone.device)
     val_pairs = load_pairs([p for p in pairs if p.split == "val"], features, cache, backbone.device)
@@ -31,9 +36,24 @@ def _prepare(dataset: dict, backbone_name: str, backbone_options: dict, device: 
     return backbone, cache, train_pairs, val_pairs
 
 
+def few_shot_pairs(pairs: list, split: Path | None, shots: int, seed: int) -> list:
+    """The pairs whose target is among the first `shots` of each condition's seeded order
+    of training images (kept by registration or not: a shot that fails to register is
+    lost, as in the full run); validation pairs stay."""
+    if split is None:
+        raise ValueError("a method with `shots` needs the split (results/{dataset}/splits.csv)")
+    table = read_split(split)
+    train = table[table.split == "train"]
+    chosen = {n for c in dict.fromkeys(train.condition) for n in shot_subset(train[train.condition == c].name.tolist(), shots, seed)}
+    kept = [p for p in pairs if p.split != "train" or p.target in chosen]
+    logger.info("%d shots: %d of %d kept training images", shots,
+                len({p.target for p in kept if p.split == "train"}), len({p.target for p in pairs if p.split == "train"}))
+    return kept
+
+
 def statistics_stage(dataset: dict, backbone_name: str, backbone_options: dict, training: dict, device: str,
-                     correspondences: Path, features: Path) -> dict[str, tuple[float, float]]:
-    backbone, cache, train_pairs, _ = _prepare(dataset, backbone_name, backbone_options, device, correspondences, features)
+                     correspondences: Path, features: Path, split: Path | None = None) -> dict[str, tuple[float, float]]:
+    backbone, cache, train_pairs, _ = _prepare(dataset, backbone_name, backbone_options, device, correspondences, features, training, split)
     stats = loss_statistics(backbone, train_pairs, cache, training_options(training))
     for name, (mean, std) in stats.items():
         logger.info("%-9s mean %.5f std %.5f -> auto weight %.4g", name, mean, std, auto_weight(mean, std))
@@ -59,11 +79,12 @@ def read_statistics(path: Path) -> dict[str, tuple[float, float]]:
 
 
 def adapt(dataset: dict, backbone_name: str, backbone_options: dict, weights: dict, training: dict, device: str,
-          correspondences: Path, features: Path, statistics: Path | None, model_path: Path, log_path: Path) -> Path:
+          correspondences: Path, features: Path, statistics: Path | None, model_path: Path, log_path: Path,
+          split: Path | None = None) -> Path:
     """Train one method (its loss weights) for one condition; returns the model path."""
     lambdas = resolve_weights(weights, read_statistics(statistics) if statistics else None)
     logger.info("loss weights: %s", ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
-    backbone, cache, train_pairs, val_pairs = _prepare(dataset, backbone_name, backbone_options, device, correspondences, features)
+    backbone, cache, train_pairs, val_pairs = _prepare(dataset, backbone_name, backbone_options, device, correspondences, features, training, split)
     opts = training_options(training)
     logger.info("options: %s", opts)
     return train(backbone, train_pairs, val_pairs, cache, lambdas, opts, model_path, log_path)

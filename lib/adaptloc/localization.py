@@ -179,7 +179,8 @@ def run_localization(dataset, test_names: list[str], pairs: dict[str, list[str]]
     views = [dataset.view(n) for n in test_names]
     missing = [v.name for v in views if v.camera is None]
     if missing:
-        raise ValueError(f"queries without intrinsics: {', '.join(missing[:5])}")
+        raise ValueError(f"{dataset.root}: {len(missing)} test queries have no intrinsics ({', '.join(missing[:5])}); "
+                         "list each with its camera in the dataset's query list (Aachen: queries/*_with_intrinsics.txt)")
     results = localize_queries(views, pairs, features_path, matches_path, db_features_path, index,
                                {v.name: v.pose for v in dataset.references}, options["ransac_max_error"],
                                options["min_inliers"], options["fallback"])

@@ -24,9 +24,11 @@ def mutual_nearest_neighbours(desc0: torch.Tensor, desc1: torch.Tensor, min_simi
     if len(desc0) == 0 or len(desc1) == 0:
         return torch.full((len(desc0),), -1, dtype=torch.long), torch.zeros(len(desc0))
     best0, nn0 = (desc0 @ desc1.T).max(dim=1)
-    # A second product beats a column-wise argmax, which strides through memory (~3x slower).
-    nn1 = (desc1 @ desc0.T).argmax(dim=1)
-    mutual = nn1[nn0] == torch.arange(len(desc0), device=desc0.device)
+    # Only the columns some row chose can be mutual: the reverse product over those alone
+    # (a second product also beats a column-wise argmax, which strides through memory).
+    cols, slot = torch.unique(nn0, return_inverse=True)
+    nn1 = (desc1[cols] @ desc0.T).argmax(dim=1)
+    mutual = nn1[slot] == torch.arange(len(desc0), device=desc0.device)
     if min_similarity is not None:
         mutual &= best0 >= min_similarity
     matches0 = torch.where(mutual, nn0, torch.full_like(nn0, -1))
@@ -106,8 +108,10 @@ def sift_ratio_matches(desc0: torch.Tensor, desc1: torch.Tensor, max_ratio: floa
         return torch.where(ok, idx[:, 0], torch.full_like(idx[:, 0], -1)), dist[:, 0]
 
     m01, d01 = one_way(a, b)
-    m10, _ = one_way(b, a)
     valid = m01 >= 0
-    valid[valid.clone()] = m10[m01[valid]] == torch.arange(n)[valid]
+    # Cross check: only columns that passed from desc0's side can match back.
+    cols, slot = torch.unique(m01[valid], return_inverse=True)
+    m10, _ = one_way(b[cols], a)
+    valid[valid.clone()] = m10[slot] == torch.arange(n, device=a.device)[valid]
     matches0 = torch.where(valid, m01, torch.full_like(m01, -1))
     return matches0, torch.where(valid, torch.cos(d01), torch.zeros_like(d01))

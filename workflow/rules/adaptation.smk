@@ -5,9 +5,7 @@
 
 rule loss_statistics:
     input:
-        dataset=dataset_files,
-        correspondences="results/{dataset}/correspondences/{condition}.h5",
-        features=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
+        unpack(statistics_inputs),
     output:
         "results/{dataset}/adaptation/loss_statistics/{condition}.csv",
     params:
@@ -26,6 +24,14 @@ rule loss_statistics:
         "../scripts/loss_statistics.py"
 
 
+# The same statistics over the training images of a smaller number of shots.
+use rule loss_statistics as loss_statistics_shots with:
+    output:
+        "results/{dataset}/adaptation/loss_statistics/shots{shots}/{condition}.csv",
+    log:
+        "results/{dataset}/logs/loss_statistics-shots{shots}-{condition}.log",
+
+
 rule adapt:
     input:
         unpack(adaptation_inputs),
@@ -36,7 +42,7 @@ rule adapt:
         dataset=dataset_params,
         backbone=lambda w: DATASETS[w.dataset]["backbone"],
         backbone_options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
-        weights=lambda w: config["methods"][w.trained]["losses"],
+        weights=lambda w: METHODS[w.trained]["losses"],
         training=training_options,
         device=config["device"],
     log:

@@ -1,18 +1,26 @@
 # Helpers that name files; no logic beyond that.
+import re
 from pathlib import Path
+
+from adaptloc.sweeps import normalize_methods, sweep_methods, sweep_points
 
 DATASETS = config["datasets"]
 SYNTHETIC_DATASETS = [d for d, c in DATASETS.items() if c["type"] == "synthetic"]
 # What `snakemake` with no target builds: the embedded datasets, which need no download.
 DEMO_DATASETS = SYNTHETIC_DATASETS[:1]
+# The methods of the main table, then those the sweeps add (their own targets, not `all`).
+MAIN_METHODS = normalize_methods(config["methods"])
+METHODS = MAIN_METHODS | sweep_methods(MAIN_METHODS, config["sweeps"])
 
 
 wildcard_constraints:
     dataset="|".join(DATASETS),
     backbone="xfeat|d2net|sift",
     condition="[^/]+",
-    method="|".join(config["methods"]) or "no-method",
-    trained="|".join(m for m, c in config["methods"].items() if c["losses"]) or "no-trained-method",
+    method="|".join(map(re.escape, METHODS)) or "no-method",
+    trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
+    sweep="seeds|ablation|shots",
+    shots=r"\d+",
 
 
 def dataset_params(wildcards):
@@ -39,7 +47,12 @@ def training_options(w):
     backbone = DATASETS[w.dataset]["backbone"]
     opts = {k: v for k, v in t.items() if k not in ("xfeat", "d2net")} | t[backbone]
     if "trained" in w.keys():
-        opts |= {k: v for k, v in config["methods"][w.trained].items() if k != "losses"}
+        opts |= {k: v for k, v in METHODS[w.trained].items() if k != "losses"}
+    if "shots" in w.keys():
+        opts["shots"] = int(w.shots)
+    if "shots" in opts:
+        # The subset of training images is drawn with the split's seed: the same for every training seed.
+        opts["shots_seed"] = DATASETS[w.dataset]["split"]["seed"]
     return opts
 
 
@@ -55,18 +68,34 @@ def adaptation_inputs(w):
         correspondences=f"results/{w.dataset}/correspondences/{w.condition}.h5",
         features=f"results/{w.dataset}/features/{backbone}-db.h5",
     )
-    if "auto" in config["methods"][w.trained]["losses"].values():
-        inputs["statistics"] = f"results/{w.dataset}/adaptation/loss_statistics/{w.condition}.csv"
+    shots = METHODS[w.trained].get("shots")
+    if "auto" in METHODS[w.trained]["losses"].values():
+        subset = f"shots{shots}/" if shots else ""
+        inputs["statistics"] = f"results/{w.dataset}/adaptation/loss_statistics/{subset}{w.condition}.csv"
+    if shots:
+        inputs["split"] = f"results/{w.dataset}/splits.csv"
+    return inputs
+
+
+def statistics_inputs(w):
+    backbone = DATASETS[w.dataset]["backbone"]
+    inputs = dict(
+        dataset=dataset_files(w),
+        correspondences=f"results/{w.dataset}/correspondences/{w.condition}.h5",
+        features=f"results/{w.dataset}/features/{backbone}-db.h5",
+    )
+    if "shots" in w.keys():
+        inputs["split"] = f"results/{w.dataset}/splits.csv"
     return inputs
 
 
 def query_features(w):
-    if w.method == "pretrained" or not config["methods"][w.method]["losses"]:
+    if w.method == "pretrained" or not METHODS[w.method]["losses"]:
         return f"results/{w.dataset}/features/pretrained-queries.h5"
     return f"results/{w.dataset}/features/{w.method}-queries.h5"
 
 
-TRAINED = [m for m, c in config["methods"].items() if c["losses"]]
+TRAINED = [m for m, c in MAIN_METHODS.items() if c["losses"]]
 # The adapted method shown beside the starting network in the qualitative figure.
 SHOWN = "ours" if "ours" in TRAINED else (TRAINED[0] if TRAINED else None)
 
@@ -75,6 +104,13 @@ def report_targets(datasets):
     out = []
     for d in datasets:
         out += [f"results/{d}/recall.csv", f"results/{d}/report/recall.md", f"results/{d}/report/recall.png"]
-        if SHOWN and "pretrained" in config["methods"]:
+        if SHOWN and "pretrained" in MAIN_METHODS:
             out += [f"results/{d}/report/training_curves.png", f"results/{d}/report/matches.png"]
     return out
+
+
+def sweep_inputs(w):
+    """The recall.csv of each point of a sweep, with the columns it adds to the table."""
+    d = DATASETS[w.dataset]
+    points = sweep_points(w.sweep, MAIN_METHODS, config["sweeps"], config["training"][d["backbone"]]["seed"], d["split"]["n_train"])
+    return [(f"results/{w.dataset}/{m}/recall.csv", columns) for m, columns in points]

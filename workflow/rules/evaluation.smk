@@ -24,7 +24,7 @@ rule evaluate:
 
 rule recall_table:
     input:
-        lambda w: [f"results/{w.dataset}/{m}/recall.csv" for m in config["methods"]],
+        lambda w: [f"results/{w.dataset}/{m}/recall.csv" for m in MAIN_METHODS],
     output:
         report("results/{dataset}/recall.csv", category="Recall"),
     log:
@@ -35,3 +35,21 @@ rule recall_table:
         runtime=10,
     script:
         "../scripts/recall_table.py"
+
+
+rule sweep_table:
+    input:
+        lambda w: [path for path, _ in sweep_inputs(w)],
+    output:
+        table=report("results/{dataset}/{sweep}.csv", category="Sweeps"),
+        markdown=report("results/{dataset}/report/{sweep}.md", category="Sweeps"),
+    params:
+        columns=lambda w: [columns for _, columns in sweep_inputs(w)],
+    log:
+        "results/{dataset}/logs/sweep-{sweep}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/sweep_table.py"

@@ -141,22 +141,7 @@ properties:
       pretrained: {losses: {}}
       finetune: {losses: {corres: 1.0}}
       ours: {losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}}
-    additionalProperties:
-      type: object
-      additionalProperties: false
-      properties:
-        losses:
-          type: object
-          additionalProperties: false
-          default: {}
-          properties:
-            corres: {$ref: "#/$defs/weight"}
-            vw_coral: {$ref: "#/$defs/weight"}
-            cd_sos: {$ref: "#/$defs/weight"}
-            softmatch: {$ref: "#/$defs/weight"}
-        lr: {description: overrides the backbone's learning rate, type: number, exclusiveMinimum: 0}
-        steps: {description: overrides the backbone's number of steps, type: integer, minimum: 1}
-        seed: {description: overrides the backbone's training seed, type: integer, minimum: 0}
+    additionalProperties: {$ref: "#/$defs/method"}
   training:
     description: adaptation; lr, steps and seed per backbone
     type: object
@@ -197,6 +182,35 @@ properties:
       ransac_max_error: {description: PnP RANSAC threshold in pixels, type: number, exclusiveMinimum: 0, default: 12.0}
       min_inliers: {description: a pose with fewer inliers counts as not localized, type: integer, minimum: 0, default: 0}
       fallback: {description: "pose of a query that is not localized: none, or its top retrieved image's", enum: [none, top_retrieved], default: none}
+  sweeps:
+    description: experiment sweeps, each its own target (results/{dataset}/{seeds,ablation,shots}.csv), not built by `all`
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      seeds:
+        description: training seeds of every trained method (seeds.csv; the spread of the main table)
+        type: array
+        items: {type: integer, minimum: 0}
+        default: [0, 1, 2]
+      ablation:
+        description: loss combinations trained beside the methods (ablation.csv, paper's Table 5)
+        type: object
+        additionalProperties: {$ref: "#/$defs/method"}
+        default:
+          corres+vw_coral: {losses: {corres: auto, vw_coral: auto}}
+          corres+cd_sos: {losses: {corres: auto, cd_sos: auto}}
+          corres+softmatch: {losses: {corres: auto, softmatch: auto}}
+          corres+vw_coral+cd_sos: {losses: {corres: auto, vw_coral: auto, cd_sos: auto}}
+      shots:
+        description: numbers of training images (shots.csv, paper's Table 3); the split's n_train is the main run
+        type: array
+        items: {type: integer, minimum: 1}
+        default: [5, 10]
+      shots_method:
+        description: the method trained at each number of shots
+        type: string
+        default: ours
   evaluation:
     type: object
     additionalProperties: false
@@ -210,6 +224,23 @@ properties:
 required: [datasets]
 
 $defs:
+  method:
+    type: object
+    additionalProperties: false
+    properties:
+      losses:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          corres: {$ref: "#/$defs/weight"}
+          vw_coral: {$ref: "#/$defs/weight"}
+          cd_sos: {$ref: "#/$defs/weight"}
+          softmatch: {$ref: "#/$defs/weight"}
+      lr: {description: overrides the backbone's learning rate, type: number, exclusiveMinimum: 0}
+      steps: {description: overrides the backbone's number of steps, type: integer, minimum: 1}
+      seed: {description: overrides the backbone's training seed, type: integer, minimum: 0}
+      shots: {description: "trains on the first n of a seeded order of the split's training images (paper's Table 3)", type: integer, minimum: 1}
   weight:
     description: a loss weight; auto = 1 / (4 (mean + 3 std)) of the loss under the starting network
     oneOf:

@@ -9,4 +9,4 @@ with log_to_file(snakemake.log[0]):
     p = snakemake.params
     adapt(p.dataset, p.backbone, p.backbone_options, p.weights, p.training, p.device,
           snakemake.input.correspondences, snakemake.input.features, snakemake.input.get("statistics"),
-          snakemake.output.model, snakemake.output.log)
+          snakemake.output.model, snakemake.output.log, snakemake.input.get("split"))

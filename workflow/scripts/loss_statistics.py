@@ -8,5 +8,5 @@ torch.set_num_threads(snakemake.threads)
 with log_to_file(snakemake.log[0]):
     p = snakemake.params
     stats = statistics_stage(p.dataset, p.backbone, p.backbone_options, p.training, p.device,
-                             snakemake.input.correspondences, snakemake.input.features)
+                             snakemake.input.correspondences, snakemake.input.features, snakemake.input.get("split"))
     write_statistics(stats, snakemake.output[0])
