@@ -9,6 +9,7 @@ tables after it should rerun (goal: under 15 % of the full run; the full run: un
     python benchmarks/dag.py [--cores 2] [--keep DIR]
 """
 import argparse
+import datetime
 import re
 import shutil
 import subprocess
@@ -37,6 +38,25 @@ def run(workdir: Path, config: Path, cores: int) -> tuple[float, int]:
     return seconds, int(jobs.group(1)) if jobs else 0
 
 
+def rule_seconds(log: str) -> dict[str, tuple[int, float]]:
+    """(jobs, summed wall seconds) per rule from a snakemake log: each job runs from the
+    timestamp before its `rule …:` line to the one before its `Finished jobid`. Jobs with
+    fewer threads than cores can overlap, so the sums may exceed the run's wall time."""
+    stamp, started, out = None, {}, {}
+    lines = log.splitlines()
+    for i, line in enumerate(lines):
+        if m := re.match(r"\[(\w{3} \w{3} +\d+ \d\d:\d\d:\d\d \d{4})\]", line):
+            stamp = datetime.datetime.strptime(m.group(1), "%a %b %d %H:%M:%S %Y")
+        elif m := re.match(r"(?:local)?rule (\w+):", line):
+            job = next((x.split()[-1] for x in lines[i : i + 12] if x.strip().startswith("jobid:")), None)
+            started[job] = m.group(1), stamp
+        elif (m := re.match(r"Finished jobid: (\d+)", line)) and m.group(1) in started:
+            rule, t0 = started.pop(m.group(1))
+            jobs, seconds = out.get(rule, (0, 0.0))
+            out[rule] = jobs + 1, seconds + (stamp - t0).total_seconds()
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cores", type=int, default=2)
@@ -52,6 +72,7 @@ def main():
         seconds, jobs = run(work, base, args.cores)
         rows.append(dict(run="full demo (dataset generation included)", jobs=jobs, seconds=seconds))
         print(f"full run: {seconds:.0f} s, {jobs} jobs", flush=True)
+        rules = rule_seconds((work / "config.snakemake.log").read_text())
         seconds, jobs = run(work, base, args.cores)
         rows.append(dict(run="again, nothing changed", jobs=jobs, seconds=seconds))
         old = config["methods"]["finetune"]["losses"]["corres"]
@@ -67,7 +88,7 @@ def main():
     sys.path.insert(0, str(HERE))
     from table import write_dag_rows
 
-    write_dag_rows(rows, HERE / "dag.csv")
+    write_dag_rows(rows, HERE / "dag.csv", [dict(rule=r, jobs=j, seconds=t) for r, (j, t) in sorted(rules.items(), key=lambda x: -x[1][1])])
 
 
 if __name__ == "__main__":

@@ -38,11 +38,12 @@ def write_stage_rows(rows: list[dict], path: Path, cases: list[str]) -> None:
     write_results()
 
 
-def write_dag_rows(rows: list[dict], path: Path) -> None:
+def write_dag_rows(rows: list[dict], path: Path, rules: list[dict]) -> None:
     df = pd.DataFrame(rows)
     df["date"] = datetime.date.today().isoformat()
     df["machine"] = machine()
     _atomic_csv(df, path)
+    _atomic_csv(pd.DataFrame(rules), path.with_name("dag_rules.csv"))
     write_results()
 
 
@@ -64,6 +65,12 @@ def write_results() -> Path:
         for r in d.itertuples():
             lines.append(f"| {r.run} | {r.jobs} | {r.seconds:.0f} | {r.seconds / full:.1%} |")
         lines.append("")
+        if (HERE / "dag_rules.csv").exists():
+            rules = pd.read_csv(HERE / "dag_rules.csv")
+            lines += ["Where the full run's time goes (job wall times summed per rule; jobs with fewer threads than cores may overlap):", "",
+                      "| rule | jobs | seconds | share |", "| --- | --- | --- | --- |"]
+            lines += [f"| {r.rule} | {r.jobs} | {r.seconds:.0f} | {r.seconds / full:.1%} |" for r in rules.itertuples()]
+            lines.append("")
     if stages.exists():
         s = pd.read_csv(stages)
         lines += [f"## Stages ({s.date.iloc[0]}; {s.machine.iloc[0]})", "",

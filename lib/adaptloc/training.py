@@ -97,7 +97,7 @@ def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts
     """Each requested loss on one batch of pairs. Correspondences are subsampled to
     `max_correspondences` per pair (at random with `generator`, else the first ones)."""
     dense = {t: backbone.head(cache.trunks[t]) for t in {p.target for p in batch}}
-    corres, soft = [], []
+    corres, soft, detected = [], [], {}
     src_all, tgt_all, words_all = [], [], []
     for p in batch:
         n = len(p.src_desc)
@@ -114,9 +114,11 @@ def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts
                 opts.safe_radius, opts.margin, opts.negatives,
                 src_pos=p.src_xy[keep] if both else None, neg_src_desc=p.ref_desc if both else None, neg_src_pos=p.ref_xy if both else None))
         if "softmatch" in names:
-            with torch.no_grad():
-                det_xy, _ = backbone.detect(d, opts.max_detections)[0]
-            det_desc, _ = backbone.sample(d, det_xy)
+            if p.target not in detected:  # a batch holds several pairs of one target: detect once
+                with torch.no_grad():
+                    det_xy, _ = backbone.detect(d, opts.max_detections)[0]
+                detected[p.target] = det_xy, backbone.sample(d, det_xy)[0]
+            det_xy, det_desc = detected[p.target]
             soft.append(softmatch_loss(src_desc, det_desc, det_xy, p.tgt_xy[keep], d.input_size, opts.softmatch_temperature))
         src_all.append(src_desc)
         tgt_all.append(tgt_desc)
