@@ -14,6 +14,19 @@ from . import logger
 from .io.h5 import atomic_h5, read_features, write_matches
 
 
+_SCRATCH: dict[tuple, torch.Tensor] = {}
+
+
+def _scratch(rows: int, cols: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """A rows×cols buffer reused across calls. Allocating one per call grows the heap:
+    glibc serves the ~16 MB blocks from its arenas, interleaved with the features read
+    between pairs, and never returns them (seen as +9 MB a pair, an OOM at 2,500 pairs)."""
+    key = (dtype, device)
+    if key not in _SCRATCH or _SCRATCH[key].numel() < rows * cols:
+        _SCRATCH[key] = torch.empty(rows * cols, dtype=dtype, device=device)
+    return _SCRATCH[key][: rows * cols].view(rows, cols)
+
+
 def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
     """The k largest values of each row of x @ yᵀ and their columns (N×k each).
 
@@ -21,7 +34,7 @@ def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> 
     N×M similarity matrix costs more in page faults than its product (measured ≈ 3× the
     whole MNN at 4096², 2 cores), and a chunk stays in cache for its reduction.
     """
-    buf = torch.empty(min(chunk, len(x)), len(y), dtype=x.dtype, device=x.device)
+    buf = _scratch(min(chunk, len(x)), len(y), x.dtype, x.device)
     values = torch.empty(len(x), k, dtype=x.dtype, device=x.device)
     indices = torch.empty(len(x), k, dtype=torch.long, device=x.device)
     for i in range(0, len(x), chunk):
