@@ -166,9 +166,9 @@ def cv_gray(im: np.ndarray) -> np.ndarray:
     return (im.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)).round().clip(0, 255).astype(np.uint8)
 
 
-def case_matching(rate: dict, n_pairs=100) -> list[dict]:
+def case_matching(rate: dict, n_pairs=500) -> list[dict]:
     """MNN (XFeat) and COLMAP's SIFT rule: the kernel alone and the whole stage
-    (HDF5 reads and writes included), pairs/s."""
+    (HDF5 reads and writes included; its peak memory shows a leak), pairs/s."""
     import h5py
 
     from adaptloc.io.h5 import read_features
