@@ -85,8 +85,7 @@ def main():
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
-    sys.path.insert(0, str(HERE))
-    from table import write_dag_rows
+    from table import write_dag_rows  # benchmarks/table.py
 
     write_dag_rows(rows, HERE / "dag.csv", [dict(rule=r, jobs=j, seconds=t) for r, (j, t) in sorted(rules.items(), key=lambda x: -x[1][1])])
 

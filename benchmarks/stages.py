@@ -142,11 +142,11 @@ def case_d2net_multi(rate: dict) -> list[dict]:
 
 def case_sift(rate: dict, n=10) -> list[dict]:
     """Our SIFT extractor against the bare pycolmap call it wraps."""
-    from adaptloc.backbones.sift import SiftExtractor
+    from adaptloc.backbones.sift import SiftExtractor, to_gray
 
     ims = images(n, None)
     sift = SiftExtractor(max_keypoints=8192, num_threads=THREADS)
-    grays = [np.ascontiguousarray(cv_gray(im)) for im in ims]
+    grays = [to_gray(im) for im in ims]
     sift.extract(ims[0])
     t_ours, t_ref = [], []
     for im, g in zip(ims, grays):
@@ -160,10 +160,6 @@ def case_sift(rate: dict, n=10) -> list[dict]:
     return [dict(stage="extraction", case=f"sift {ims[0].shape[1]}×{ims[0].shape[0]}", unit="images/s", value=1 / s, seconds=s,
                  reference="pycolmap extract_from_uint8_array", reference_value=1 / floor, speed_vs_reference=floor / s,
                  floor_s=floor, ratio_to_floor=s / floor, peak_mb=peak_mb())]
-
-
-def cv_gray(im: np.ndarray) -> np.ndarray:
-    return (im.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)).round().clip(0, 255).astype(np.uint8)
 
 
 def case_matching(rate: dict, n_pairs=500) -> list[dict]:
@@ -326,7 +322,7 @@ def main():
         rows += new
     from table import write_stage_rows  # benchmarks/table.py
 
-    write_stage_rows(rows, HERE / "stages.csv", args.cases)
+    write_stage_rows(rows, HERE / "stages.csv")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ def _atomic_csv(df: pd.DataFrame, path: Path) -> None:
     tmp.replace(path)
 
 
-def write_stage_rows(rows: list[dict], path: Path, cases: list[str]) -> None:
+def write_stage_rows(rows: list[dict], path: Path) -> None:
     """Replace the rows of the stages measured now (keep the others), then the table."""
     new = pd.DataFrame(rows)
     new["date"] = datetime.date.today().isoformat()
@@ -81,7 +81,7 @@ def write_results() -> Path:
         for r in s.to_dict("records"):
             ref = f"{r['speed_vs_reference']:.2f}× {r['reference']}" if pd.notna(r.get("speed_vs_reference")) else ""
             lines.append(f"| {r['stage']} | {r['case']} | {r['value']:.2f} {r['unit']} | {ref} | {_fmt(r.get('floor_s'), 3)} | "
-                         f"{_fmt(r.get('ratio_to_floor'))} | {_fmt(r.get('peak_mb'), 0)} | {_fmt(r.get('note')) if pd.notna(r.get('note')) else ''} |")
+                         f"{_fmt(r.get('ratio_to_floor'))} | {_fmt(r.get('peak_mb'), 0)} | {_fmt(r.get('note'))} |")
         lines.append("")
     out = HERE / "results.md"
     tmp = out.with_name(out.name + ".tmp")

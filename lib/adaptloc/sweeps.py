@@ -75,13 +75,10 @@ def sweep_points(sweep: str, methods: dict[str, dict], sweeps: dict, base_seed: 
 def sweep_table(points: list[tuple[Path, dict]]) -> pd.DataFrame:
     """The recall rows of each point's recall.csv, with the point's columns added (a
     column given as 'method' renames the method, e.g. 'ours-seed1' → 'ours')."""
-    frames, extra = [], []
+    frames = []
     for path, columns in points:
-        df = pd.read_csv(path)[RECALL_COLUMNS]
-        for k, v in columns.items():
-            df[k] = v
-            extra += [k] if k not in extra and k != "method" else []
-        frames.append(df)
+        frames.append(pd.read_csv(path)[RECALL_COLUMNS].assign(**columns))
+    extra = [k for k in dict.fromkeys(k for _, columns in points for k in columns) if k != "method"]
     df = pd.concat(frames, ignore_index=True)
     return df[["method", *extra, *RECALL_COLUMNS[1:]]]
 

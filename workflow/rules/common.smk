@@ -2,7 +2,7 @@
 import re
 from pathlib import Path
 
-from adaptloc.sweeps import normalize_methods, sweep_methods, sweep_points
+from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
 
 DATASETS = config["datasets"]
 SYNTHETIC_DATASETS = [d for d, c in DATASETS.items() if c["type"] == "synthetic"]
@@ -19,7 +19,7 @@ wildcard_constraints:
     condition="[^/]+",
     method="|".join(map(re.escape, METHODS)) or "no-method",
     trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
-    sweep="seeds|ablation|shots",
+    sweep="|".join(SWEEPS),
     shots=r"\d+",
 
 
@@ -61,31 +61,26 @@ def statistics_options(w):
     return {k: v for k, v in training_options(w).items() if k not in ("lr", "steps", "val_every")}
 
 
-def adaptation_inputs(w):
+def statistics_inputs(w):
+    """What training reads: the dataset, the correspondences, the fixed reference
+    features, and the split where a number of shots picks the training images."""
     backbone = DATASETS[w.dataset]["backbone"]
     inputs = dict(
         dataset=dataset_files(w),
         correspondences=f"results/{w.dataset}/correspondences/{w.condition}.h5",
         features=f"results/{w.dataset}/features/{backbone}-db.h5",
     )
-    shots = METHODS[w.trained].get("shots")
-    if "auto" in METHODS[w.trained]["losses"].values():
-        subset = f"shots{shots}/" if shots else ""
-        inputs["statistics"] = f"results/{w.dataset}/adaptation/loss_statistics/{subset}{w.condition}.csv"
-    if shots:
+    if "shots" in training_options(w):
         inputs["split"] = f"results/{w.dataset}/splits.csv"
     return inputs
 
 
-def statistics_inputs(w):
-    backbone = DATASETS[w.dataset]["backbone"]
-    inputs = dict(
-        dataset=dataset_files(w),
-        correspondences=f"results/{w.dataset}/correspondences/{w.condition}.h5",
-        features=f"results/{w.dataset}/features/{backbone}-db.h5",
-    )
-    if "shots" in w.keys():
-        inputs["split"] = f"results/{w.dataset}/splits.csv"
+def adaptation_inputs(w):
+    inputs = statistics_inputs(w)
+    shots = METHODS[w.trained].get("shots")
+    if "auto" in METHODS[w.trained]["losses"].values():
+        subset = f"shots{shots}/" if shots else ""
+        inputs["statistics"] = f"results/{w.dataset}/adaptation/loss_statistics/{subset}{w.condition}.csv"
     return inputs
 
 
@@ -95,7 +90,7 @@ def query_features(w):
     return f"results/{w.dataset}/features/{w.method}-queries.h5"
 
 
-TRAINED = [m for m, c in MAIN_METHODS.items() if c["losses"]]
+TRAINED = trained(MAIN_METHODS)
 # The adapted method shown beside the starting network in the qualitative figure.
 SHOWN = "ours" if "ours" in TRAINED else (TRAINED[0] if TRAINED else None)
 

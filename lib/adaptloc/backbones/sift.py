@@ -6,6 +6,14 @@ import numpy as np
 from .base import Features
 
 
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """H×W×3 uint8 RGB → H×W uint8 luma (ITU-R 601), as COLMAP reads colour images."""
+    if image.ndim == 2:
+        return np.ascontiguousarray(image)
+    luma = image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+    return np.ascontiguousarray(luma.round().clip(0, 255).astype(np.uint8))
+
+
 class SiftExtractor:
     name = "sift"
     descriptor_dim = 128
@@ -22,10 +30,7 @@ class SiftExtractor:
     def extract(self, image: np.ndarray) -> Features:
         """H×W×3 or H×W uint8 -> keypoints in hloc's convention (COLMAP puts the centre of
         the top-left pixel at (0.5, 0.5); we store it at (0, 0)), uint8 descriptors."""
-        gray = image if image.ndim == 2 else np.ascontiguousarray(
-            (image.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)).round().clip(0, 255).astype(np.uint8)
-        )
-        keypoints, descriptors = self._extractor.extract_from_uint8_array(np.ascontiguousarray(gray))
+        keypoints, descriptors = self._extractor.extract_from_uint8_array(to_gray(image))
         xy = np.array([(k.x, k.y) for k in keypoints], dtype=np.float32).reshape(-1, 2) - 0.5
         scale = np.array([k.compute_scale() for k in keypoints], dtype=np.float32)
         h, w = image.shape[:2]
