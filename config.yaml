@@ -54,7 +54,7 @@ methods:
 # for D2-Net's conv4_3; XFeat's block_fusion needs about 1e-4 (DESIGN.md, pilot).
 training:
   batch_size: 10
-  val_every: 10
+  val_every: 50
   max_correspondences: 512
   safe_radius: 32.0
   margin: 1.0

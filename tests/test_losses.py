@@ -151,6 +151,20 @@ def test_corres_matches_brute_force_value_and_gradient(monkeypatch):
             assert torch.allclose(a[key].grad, b[key].grad, atol=1e-6), (negatives, key)
 
 
+def test_corres_grid_candidates_same_as_positions(monkeypatch):
+    # A dense map's cells as a row-major 15×20 grid (uneven spacing, cells on the radius
+    # edge): the axis-mask path gives the generic path's negatives.
+    case = random_corres(m=300, seed=4, grad=False)
+    ys, xs = torch.meshgrid(torch.linspace(3, 197, 15), torch.linspace(0, 200, 20) ** 1.1 / 2, indexing="ij")
+    case["neg_tgt_pos"] = torch.stack([xs, ys], -1).reshape(-1, 2)
+    case["tgt_pos"][:5] = case["neg_tgt_pos"][:5] + torch.tensor([20.0, 0.0])  # exactly safe_radius away
+    idx, valid = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], 20.0)
+    monkeypatch.setattr(losses, "_CHUNK_ELEMENTS", 1000)
+    idx_g, valid_g = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], 20.0, grid=(15, 20))
+    assert torch.equal(idx, idx_g) and torch.equal(valid, valid_g)
+    assert corres_loss(**case, neg_tgt_grid=(15, 20)).item() == corres_loss(**case).item()
+
+
 def test_corres_correspondence_without_negative_is_left_out():
     case = small_corres()
     # Every candidate within 10 px of i=0's positive (max-norm <= 4), far from i=1's.
@@ -229,6 +243,34 @@ def test_word_losses_no_word_qualifies(fn):
     loss.backward()
     with pytest.raises(ValueError, match="min_samples"):
         fn(src, tgt, words, min_samples=1)
+
+
+def test_word_losses_equal_their_per_word_definition():
+    # The batched (padded) implementation against the formulas evaluated word by word,
+    # with skewed word sizes so the padding is most of the batch (float64: the CORAL
+    # gradients are ~1e-12).
+    g = torch.Generator().manual_seed(5)
+    src = unit(300, 8, 5).double()
+    tgt = F.normalize(src + 0.3 * torch.randn(300, 8, generator=g, dtype=torch.float64), dim=1).requires_grad_()
+    words = torch.cat([torch.zeros(200, dtype=torch.long), torch.randint(1, 12, (100,), generator=g)])
+    words = words[torch.randperm(300, generator=g)]
+    coral, sos = [], []
+    for k in torch.unique(words):
+        s, tt = src[words == k], tgt[words == k]
+        if len(s) < 8:
+            continue
+        cs, ct = torch.cov(s.T), torch.cov(tt.T)
+        coral.append(((cs - ct) ** 2).sum() / (4 * 8 * 8))
+        diff = torch.cdist(s, s) - torch.cdist(tt, tt)
+        sos.append(torch.sqrt((diff ** 2).sum()) / len(s))
+    for fn, terms in ((vw_coral_loss, coral), (cd_sos_loss, sos)):
+        loss, used, skipped = fn(src, tgt, words)
+        expected = torch.stack(terms).mean()
+        assert used == len(terms) and used + skipped == len(torch.unique(words))
+        assert loss.item() == pytest.approx(expected.item(), rel=1e-9)
+        grad, = torch.autograd.grad(loss, tgt)
+        ref, = torch.autograd.grad(expected, tgt, retain_graph=True)  # the terms share indexing
+        assert torch.allclose(grad, ref, rtol=1e-6, atol=1e-9 * ref.abs().max().item())
 
 
 def test_vw_coral_invariant_to_translation_per_word():

@@ -60,3 +60,21 @@ def test_sift_on_the_real_leuven_exposure_sequence():
     p = np.concatenate([a.keypoints[i], np.ones((len(i), 1))], 1) @ H.T
     err = np.linalg.norm(p[:, :2] / p[:, 2:] - b.keypoints[m0.numpy()[i]], axis=1)
     assert (err < 3).sum() > 300 and (err < 3).mean() > 0.8
+
+
+def test_sift_worker_processes_write_what_one_process_writes(tmp_path):
+    import h5py
+
+    from adaptloc.features import extract_features
+
+    root = shared_data("oxford_leuven")
+    names = ["img1.ppm", "img2.ppm", "img3.ppm"]
+    files = {}
+    for processes in (1, 2):
+        sift = SiftExtractor(max_keypoints=1000, num_threads=processes)
+        assert sift.processes == processes
+        files[processes] = extract_features(sift, root, names, tmp_path / f"{processes}.h5")
+    with h5py.File(files[1], "r") as one, h5py.File(files[2], "r") as two:
+        for name in names:
+            for key in ("keypoints", "descriptors", "scores"):
+                assert np.array_equal(one[name][key][()], two[name][key][()]), (name, key)

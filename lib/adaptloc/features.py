@@ -1,6 +1,9 @@
 """Feature extraction to an HDF5 file in hloc's layout."""
 from __future__ import annotations
 
+import multiprocessing
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from tqdm import tqdm
@@ -30,9 +33,35 @@ def extract_groups(groups: list[tuple[object, list[str]]], image_root: Path, out
         for extractor, names in groups:
             extractor = extractor() if callable(extractor) else extractor
             f.attrs["backbone"] = extractor.name
-            for name in tqdm(names, desc=f"{extractor.name} features", unit="img"):
-                features = extractor.extract(read_image(image_root / name))
+            for name, features in tqdm(zip(names, _extract_all(extractor, image_root, names)), total=len(names),
+                                       desc=f"{extractor.name} features", unit="img"):
                 write_features(f, name, features)
                 n_keypoints += len(features.keypoints)
     logger.info("%d images, %.0f keypoints per image -> %s", total, n_keypoints / max(total, 1), output)
     return output
+
+
+def _extract_all(extractor, image_root: Path, names: list[str]) -> Iterator:
+    """Features of `names` in order. An extractor with `processes` > 1 (SIFT: one core per
+    image in COLMAP) runs in that many forked workers, each with its own copy; networks
+    run here, on torch's threads. (fork, not spawn: a spawned worker would re-run the
+    Snakemake script that called us.)"""
+    processes = min(getattr(extractor, "processes", 1), len(names))
+    if processes <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        for name in names:
+            yield extractor.extract(read_image(image_root / name))
+        return
+    with ProcessPoolExecutor(processes, multiprocessing.get_context("fork"), initializer=_start_worker, initargs=(extractor,)) as pool:
+        yield from pool.map(_extract_in_worker, [image_root / n for n in names])
+
+
+_worker_extractor = None
+
+
+def _start_worker(extractor) -> None:
+    global _worker_extractor
+    _worker_extractor = extractor
+
+
+def _extract_in_worker(path: Path):
+    return _worker_extractor.extract(read_image(path))

@@ -29,12 +29,15 @@ def _safe_sqrt(x: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius):
+def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None):
     """Index of the most similar candidate outside `safe_radius` of each query's position.
 
     query N×D at query_pos N×2, cand M×D at cand_pos M×2. "Outside" is D2-Net's
-    max(|dx|, |dy|) > safe_radius. Returns (idx N long, valid N bool); valid is False where
-    every candidate is inside the radius. No gradient: the caller gathers cand[idx].
+    max(|dx|, |dy|) > safe_radius. grid=(h, w) says cand_pos is a row-major h×w grid
+    (cand_pos[i·w + j] = (x_j, y_i), a dense map's cells): the inside mask is then the
+    outer product of a row and a column mask, the same mask in a fraction of the time.
+    Returns (idx N long, valid N bool); valid is False where every candidate is inside
+    the radius. No gradient: the caller gathers cand[idx].
     """
     n, m = len(query), len(cand)
     idx = torch.zeros(n, dtype=torch.long, device=query.device)
@@ -47,11 +50,17 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius):
     for start in range(0, n, rows):
         sl = slice(start, start + rows)
         sim = query[sl] @ cand.T
-        dist = torch.maximum(
-            (query_pos[sl, None, 0] - cand_pos[None, :, 0]).abs(),
-            (query_pos[sl, None, 1] - cand_pos[None, :, 1]).abs(),
-        )
-        sim.masked_fill_(dist <= safe_radius, -math.inf)
+        if grid is None:
+            inside = torch.maximum(
+                (query_pos[sl, None, 0] - cand_pos[None, :, 0]).abs(),
+                (query_pos[sl, None, 1] - cand_pos[None, :, 1]).abs(),
+            ) <= safe_radius
+        else:
+            h, w = grid
+            near_x = (query_pos[sl, None, 0] - cand_pos[None, :w, 0]).abs() <= safe_radius
+            near_y = (query_pos[sl, None, 1] - cand_pos[None, ::w, 1]).abs() <= safe_radius
+            inside = (near_y[:, :, None] & near_x[:, None, :]).reshape(len(sim), m)
+        sim.masked_fill_(inside, -math.inf)
         best, idx[sl] = sim.max(dim=1)
         valid[sl] = best > -math.inf
     return idx, valid
@@ -71,6 +80,7 @@ def corres_loss(
     src_pos: torch.Tensor | None = None,
     neg_src_desc: torch.Tensor | None = None,
     neg_src_pos: torch.Tensor | None = None,
+    neg_tgt_grid: tuple[int, int] | None = None,
 ) -> torch.Tensor:
     """D2-Net's detection-score-weighted triplet margin ranking loss (scalar).
 
@@ -84,7 +94,8 @@ def corres_loss(
     tgt_pos N×2 in the target image), src_scores, tgt_scores N, neg_tgt_desc M×D at
     neg_tgt_pos M×2 (candidate negatives in the target image, e.g. the dense map at its
     cell centres). A candidate with max(|dx|, |dy|) <= safe_radius (pixels) of the positive
-    is not a negative.
+    is not a negative. neg_tgt_grid=(h, w) when neg_tgt_pos is a row-major h×w grid of
+    cells (faster, same result).
 
     negatives="target": n_i as above (the paper). negatives="both": D2-Net's min(n1, n2),
     also taking the min over source candidates neg_src_desc K×D at neg_src_pos K×2 outside
@@ -104,7 +115,7 @@ def corres_loss(
         raise ValueError(f"src_desc {tuple(src_desc.shape)} and tgt_desc {tuple(tgt_desc.shape)} differ")
 
     positive = 2 - 2 * (src_desc * tgt_desc).sum(-1)
-    idx, valid = _hardest_negatives(src_desc, tgt_pos, neg_tgt_desc, neg_tgt_pos, safe_radius)
+    idx, valid = _hardest_negatives(src_desc, tgt_pos, neg_tgt_desc, neg_tgt_pos, safe_radius, neg_tgt_grid)
     negative = 2 - 2 * (src_desc * neg_tgt_desc[idx]).sum(-1) if len(neg_tgt_desc) else positive.new_full(positive.shape, math.inf)
     negative = torch.where(valid, negative, torch.full_like(negative, math.inf))
     if negatives == "both":

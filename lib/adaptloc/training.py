@@ -35,7 +35,7 @@ class TrainingOptions:
     steps: int = 300
     seed: int = 0
     batch_size: int = 10
-    val_every: int = 10
+    val_every: int = 50
     max_correspondences: int = 512  # per pair and step, sampled at random
     safe_radius: float = 32.0  # pixels: hardest negatives lie outside it
     margin: float = 1.0
@@ -112,7 +112,8 @@ def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts
             corres.append(corres_loss(
                 src_desc, tgt_desc, p.src_scores[keep], tgt_scores, p.tgt_xy[keep], neg_desc, backbone.grid_positions(d),
                 opts.safe_radius, opts.margin, opts.negatives,
-                src_pos=p.src_xy[keep] if both else None, neg_src_desc=p.ref_desc if both else None, neg_src_pos=p.ref_xy if both else None))
+                src_pos=p.src_xy[keep] if both else None, neg_src_desc=p.ref_desc if both else None, neg_src_pos=p.ref_xy if both else None,
+                neg_tgt_grid=tuple(d.descriptors.shape[-2:])))
         if "softmatch" in names:
             if p.target not in detected:  # a batch holds several pairs of one target: detect once
                 with torch.no_grad():

@@ -149,7 +149,7 @@ properties:
     default: {}
     properties:
       batch_size: {description: image pairs per step (paper 10), type: integer, minimum: 1, default: 10}
-      val_every: {description: steps between validation losses, type: integer, minimum: 1, default: 10}
+      val_every: {description: steps between validation losses (the checkpoint kept is the best of these), type: integer, minimum: 1, default: 50}
       max_correspondences: {description: correspondences per pair and step, type: integer, minimum: 8, default: 512}
       safe_radius: {description: pixels around the positive where no negative is taken, type: number, minimum: 0, default: 32.0}
       margin: {description: triplet margin (paper 1), type: number, exclusiveMinimum: 0, default: 1.0}

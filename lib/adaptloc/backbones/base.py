@@ -74,8 +74,9 @@ class Backbone(nn.Module, ABC):
 
     @abstractmethod
     def grid_positions(self, dense: DenseOutput) -> torch.Tensor:
-        """(h·w)×2 network-input pixels (x, y) of the dense map's cells, in the convention
-        of `sample`: the candidates of hardest-negative mining."""
+        """(h·w)×2 network-input pixels (x, y) of the cells of `dense.descriptors` (h×w),
+        row-major as the map flattens, in the convention of `sample`: the candidates of
+        hardest-negative mining."""
 
     @abstractmethod
     def trainable_module(self) -> nn.Module:

@@ -76,8 +76,12 @@ class XFeatBackbone(Backbone):
         fused = x3 + F.interpolate(x4, size, mode="bilinear") + F.interpolate(x5, size, mode="bilinear")
         if self.trainable == "block_fusion.2":
             fused = net.block_fusion[:2](fused)
-        logits = net.keypoint_head(net._unfold2d(x, ws=8))
-        return {"fused": fused, "keypoint_heatmap": self.xfeat.get_kpts_heatmap(logits), "input_size": x.shape[-2:]}
+        heatmap = self.xfeat.get_kpts_heatmap(net.keypoint_head(net._unfold2d(x, ws=8)))
+        # Keypoint candidates (XFeat's 5×5 NMS) depend on the frozen heatmap only: found once
+        # here, so training steps that detect do not redo the full-resolution max-pool.
+        positions = self.xfeat.NMS(heatmap, threshold=self.detection_threshold, kernel_size=5)
+        candidates = [p[~torch.all(p == 0, dim=-1)].float() for p in positions]  # NMS pads with (0, 0)
+        return {"fused": fused, "keypoint_heatmap": heatmap, "candidates": candidates, "input_size": x.shape[-2:]}
 
     def head(self, trunk_out: dict) -> DenseOutput:
         block = self.net.block_fusion if self.trainable == "block_fusion" else self.net.block_fusion[2]
@@ -88,16 +92,12 @@ class XFeatBackbone(Backbone):
             descriptors=F.normalize(feats, dim=1),
             scores=reliability,
             input_size=(int(W), int(H)),
-            extras={"keypoint_heatmap": trunk_out["keypoint_heatmap"]},
+            extras={"keypoint_heatmap": trunk_out["keypoint_heatmap"], "candidates": trunk_out["candidates"]},
         )
 
     def detect(self, dense: DenseOutput, max_keypoints: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        heatmap = dense.extras["keypoint_heatmap"]
-        W, H = dense.input_size
-        positions = self.xfeat.NMS(heatmap, threshold=self.detection_threshold, kernel_size=5)
         out = []
-        for b in range(heatmap.shape[0]):
-            pos = positions[b][~torch.all(positions[b] == 0, dim=-1)].float()  # NMS pads with (0, 0)
+        for b, pos in enumerate(dense.extras["candidates"]):
             _, scores = self.sample(dense, pos, b, descriptors=False)
             order = torch.argsort(-scores)[:max_keypoints]
             keep = order[scores[order] > 0]
