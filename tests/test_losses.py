@@ -165,6 +165,29 @@ def test_corres_grid_candidates_same_as_positions(monkeypatch):
     assert corres_loss(**case, neg_tgt_grid=(15, 20)).item() == corres_loss(**case).item()
 
 
+def test_corres_gradient_is_bitwise_reproducible():
+    # The hardest negatives repeat (many rows pick the same cell): gathering them with
+    # advanced indexing accumulates its backward in a thread-dependent order.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        g = torch.Generator().manual_seed(0)
+        n, m = 4096, 4800
+        src = F.normalize(torch.randn(n, 64, generator=g), dim=1)
+        case = dict(src_desc=src, tgt_desc=F.normalize(src + 0.5 * torch.randn(n, 64, generator=g), dim=1),
+                    src_scores=torch.rand(n, generator=g), tgt_scores=torch.rand(n, generator=g),
+                    tgt_pos=torch.rand(n, 2, generator=g) * 600, neg_tgt_pos=torch.rand(m, 2, generator=g) * 600, safe_radius=32.0)
+        grads = []
+        for _ in range(4):
+            neg = F.normalize(torch.randn(m, 64, generator=torch.Generator().manual_seed(1)), dim=1).requires_grad_()
+            corres_loss(neg_tgt_desc=neg, **case).backward()
+            grads.append(neg.grad)
+    finally:
+        torch.set_num_threads(threads)
+    assert grads[0].abs().sum(1).gt(0).sum() > 1000  # most rows get a gradient, many from several
+    assert all(torch.equal(grads[0], g) for g in grads[1:])
+
+
 def test_corres_correspondence_without_negative_is_left_out():
     case = small_corres()
     # Every candidate within 10 px of i=0's positive (max-norm <= 4), far from i=1's.

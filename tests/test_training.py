@@ -77,3 +77,19 @@ def test_auto_weights_need_statistics():
         resolve_weights({"corres": "auto"}, None)
     with pytest.raises(ValueError, match="unknown loss"):
         resolve_weights({"coral": 1.0}, None)
+
+
+
+def test_batch_targets_run_in_batch_order(setup, monkeypatch):
+    # Gradients of a batch are summed in the order its targets ran: that order must be the
+    # batch's, not a set's (string hashes differ per process: the same seed would train a
+    # different network in each run).
+    backbone, cache, pair = setup
+    names = [f"t{k}.jpg" for k in range(6)]
+    for name in names:
+        cache.trunks[name], cache.scales[name] = dict(cache.trunks["night.jpg"]), cache.scales["night.jpg"]
+    batch = [Pair(n, *[getattr(pair, f) for f in ("src_desc", "src_scores", "src_xy", "tgt_xy", "words", "ref_desc", "ref_xy")]) for n in names[::-1]]
+    order, head = [], backbone.head
+    monkeypatch.setattr(backbone, "head", lambda trunk: order.append(next(n for n in names if cache.trunks[n] is trunk)) or head(trunk))
+    training.batch_losses(backbone, batch, cache, TrainingOptions(max_correspondences=16), {"corres"})
+    assert order == names[::-1]

@@ -116,12 +116,14 @@ def corres_loss(
 
     positive = 2 - 2 * (src_desc * tgt_desc).sum(-1)
     idx, valid = _hardest_negatives(src_desc, tgt_pos, neg_tgt_desc, neg_tgt_pos, safe_radius, neg_tgt_grid)
-    negative = 2 - 2 * (src_desc * neg_tgt_desc[idx]).sum(-1) if len(neg_tgt_desc) else positive.new_full(positive.shape, math.inf)
+    # index_select, not neg_tgt_desc[idx]: the backward of advanced indexing accumulates
+    # repeated indices in a thread-dependent order (training would not be reproducible).
+    negative = 2 - 2 * (src_desc * neg_tgt_desc.index_select(0, idx)).sum(-1) if len(neg_tgt_desc) else positive.new_full(positive.shape, math.inf)
     negative = torch.where(valid, negative, torch.full_like(negative, math.inf))
     if negatives == "both":
         idx_s, valid_s = _hardest_negatives(tgt_desc, src_pos, neg_src_desc, neg_src_pos, safe_radius)
         if len(neg_src_desc):
-            negative_s = 2 - 2 * (tgt_desc * neg_src_desc[idx_s]).sum(-1)
+            negative_s = 2 - 2 * (tgt_desc * neg_src_desc.index_select(0, idx_s)).sum(-1)
             negative = torch.minimum(negative, torch.where(valid_s, negative_s, torch.full_like(negative_s, math.inf)))
         valid = valid | valid_s
 

@@ -96,7 +96,9 @@ def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts
                  names: set[str], generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
     """Each requested loss on one batch of pairs. Correspondences are subsampled to
     `max_correspondences` per pair (at random with `generator`, else the first ones)."""
-    dense = {t: backbone.head(cache.trunks[t]) for t in {p.target for p in batch}}
+    # Targets in batch order (not a set's hash order): the order gradients are summed in
+    # must not change between runs, or the same seed trains a different network.
+    dense = {t: backbone.head(cache.trunks[t]) for t in dict.fromkeys(p.target for p in batch)}
     corres, soft, detected = [], [], {}
     src_all, tgt_all, words_all = [], [], []
     for p in batch:

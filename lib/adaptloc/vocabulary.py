@@ -7,7 +7,6 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from sklearn.cluster import MiniBatchKMeans
 
 from . import logger
 from .io.h5 import atomic_h5, list_groups
@@ -35,6 +34,8 @@ def build_vocabulary(
     desc, chosen = sample_descriptors(features_path, num_images, per_image, seed)
     if len(desc) < num_words:
         raise ValueError(f"{features_path}: {len(desc)} descriptors cannot make {num_words} visual words")
+    from sklearn.cluster import MiniBatchKMeans  # here: importing sklearn costs every other stage a second
+
     kmeans = MiniBatchKMeans(n_clusters=num_words, random_state=seed, batch_size=4096, n_init=3).fit(desc)
     sizes = np.bincount(kmeans.labels_, minlength=num_words)
     with atomic_h5(output, dict(stage="vocabulary", num_words=num_words, num_images=len(chosen), per_image=per_image,
