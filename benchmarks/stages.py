@@ -140,9 +140,12 @@ def case_d2net_multi(rate: dict) -> list[dict]:
     return _d2net(rate, True)
 
 
-def case_sift(rate: dict, n=10) -> list[dict]:
-    """Our SIFT extractor against the bare pycolmap call it wraps."""
+def case_sift(rate: dict, n=10, n_stage=40) -> list[dict]:
+    """Our SIFT extractor against the bare pycolmap call it wraps, per image; and the
+    stage (HDF5 written) with one worker process per core, against that call's time per
+    image divided by the cores (COLMAP's CPU SIFT is single-threaded per image)."""
     from adaptloc.backbones.sift import SiftExtractor, to_gray
+    from adaptloc.features import extract_features
 
     ims = images(n, None)
     sift = SiftExtractor(max_keypoints=8192, num_threads=THREADS)
@@ -157,9 +160,18 @@ def case_sift(rate: dict, n=10) -> list[dict]:
         sift._extractor.extract_from_uint8_array(g)
         t_ref.append(time.perf_counter() - t)
     s, floor = float(np.median(t_ours)), float(np.median(t_ref))
-    return [dict(stage="extraction", case=f"sift {ims[0].shape[1]}×{ims[0].shape[0]}", unit="images/s", value=1 / s, seconds=s,
+    rows = [dict(stage="extraction", case=f"sift {ims[0].shape[1]}×{ims[0].shape[0]}", unit="images/s", value=1 / s, seconds=s,
                  reference="pycolmap extract_from_uint8_array", reference_value=1 / floor, speed_vs_reference=floor / s,
                  floor_s=floor, ratio_to_floor=s / floor, peak_mb=peak_mb())]
+    names = db_names(n_stage)
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        extract_features(sift, ROOT / "images_upright", names, Path(tmp) / "sift.h5")
+        stage = (time.perf_counter() - t) / len(names)
+    rows.append(dict(stage="extraction", case=f"sift (stage, {len(names)} images, {sift.processes} processes)", unit="images/s",
+                     value=1 / stage, seconds=stage, floor_s=floor / sift.processes, ratio_to_floor=stage * sift.processes / floor,
+                     peak_mb=peak_mb(), note="peak memory of this process only, not its workers"))
+    return rows
 
 
 def case_matching(rate: dict, n_pairs=500) -> list[dict]:

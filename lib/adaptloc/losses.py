@@ -37,7 +37,7 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None)
     (cand_pos[i·w + j] = (x_j, y_i), a dense map's cells): the inside mask is then the
     outer product of a row and a column mask, the same mask in a fraction of the time.
     Returns (idx N long, valid N bool); valid is False where every candidate is inside
-    the radius. No gradient: the caller gathers cand[idx].
+    the radius. No gradient: the caller gathers cand.index_select(0, idx).
     """
     n, m = len(query), len(cand)
     idx = torch.zeros(n, dtype=torch.long, device=query.device)
