@@ -269,8 +269,8 @@ def test_word_losses_no_word_qualifies(fn):
 
 
 def test_word_losses_equal_their_per_word_definition():
-    # The batched (padded) implementation against the formulas evaluated word by word,
-    # with skewed word sizes so the padding is most of the batch (float64: the CORAL
+    # Value and gradient against the formulas written with torch.cov and torch.cdist,
+    # word by word, with skewed word sizes and skipped words (float64: the CORAL
     # gradients are ~1e-12).
     g = torch.Generator().manual_seed(5)
     src = unit(300, 8, 5).double()
@@ -289,7 +289,7 @@ def test_word_losses_equal_their_per_word_definition():
     for fn, terms in ((vw_coral_loss, coral), (cd_sos_loss, sos)):
         loss, used, skipped = fn(src, tgt, words)
         expected = torch.stack(terms).mean()
-        assert used == len(terms) and used + skipped == len(torch.unique(words))
+        assert used == len(terms) and skipped > 0 and used + skipped == len(torch.unique(words))
         assert loss.item() == pytest.approx(expected.item(), rel=1e-9)
         grad, = torch.autograd.grad(loss, tgt)
         ref, = torch.autograd.grad(expected, tgt, retain_graph=True)  # the terms share indexing

@@ -79,7 +79,6 @@ def test_auto_weights_need_statistics():
         resolve_weights({"coral": 1.0}, None)
 
 
-
 def test_batch_targets_run_in_batch_order(setup, monkeypatch):
     # Gradients of a batch are summed in the order its targets ran: that order must be the
     # batch's, not a set's (string hashes differ per process: the same seed would train a
