@@ -43,9 +43,9 @@ def extract_groups(groups: list[tuple[object, list[str]]], image_root: Path, out
 
 def _extract_all(extractor, image_root: Path, names: list[str]) -> Iterator:
     """Features of `names` in order. An extractor with `processes` > 1 (SIFT: one core per
-    image in COLMAP) runs in that many forked workers, each with its own copy; networks
-    run here, on torch's threads. (fork, not spawn: a spawned worker would re-run the
-    Snakemake script that called us.)"""
+    image in COLMAP) runs in that many forked workers, each inheriting its copy (nothing
+    is pickled); networks run here, on torch's threads. (fork, not spawn: a spawned
+    worker would re-run the Snakemake script that called us.)"""
     processes = min(getattr(extractor, "processes", 1), len(names))
     if processes <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         for name in names:

@@ -23,18 +23,14 @@ class SiftExtractor:
     def __init__(self, max_keypoints: int = 8192, peak_threshold: float = 0.02 / 3, num_threads: int = -1):
         import pycolmap
 
-        self.max_keypoints, self.peak_threshold = max_keypoints, peak_threshold
         # COLMAP's CPU SIFT runs one image on one core: extract_groups runs this many
-        # worker processes, each with its own extractor (-1: every core).
+        # forked worker processes, each with its copy of this extractor (-1: every core).
         self.processes = num_threads if num_threads > 0 else (os.cpu_count() or 1)
         options = pycolmap.FeatureExtractionOptions()
         options.sift.max_num_features = max_keypoints
         options.sift.peak_threshold = peak_threshold
         options.num_threads = 1
         self._extractor = pycolmap.FeatureExtractor.create(options, device=pycolmap.Device.cpu)
-
-    def __reduce__(self):  # a worker process builds its own single-process extractor
-        return SiftExtractor, (self.max_keypoints, self.peak_threshold, 1)
 
     def extract(self, image: np.ndarray) -> Features:
         """H×W×3 or H×W uint8 -> keypoints in hloc's convention (COLMAP puts the centre of
