@@ -100,13 +100,16 @@ def triangulate_model(
     min_points: int = 1000,
     min_tri_angle: float = 1.5,
     max_reproj_error: float = 4.0,
-    num_threads: int = -1,
 ) -> Path:
     """Triangulate a COLMAP model of `views` (poses kept fixed) into `output/`; points
     under `min_tri_angle` degrees or above `max_reproj_error` pixels are filtered.
 
     Raises SfMError if fewer than `min_points` 3D points result: training on a model that
     small would learn from nothing.
+
+    Runs on one thread: with two, the bundle adjustment's reductions ran in a thread-dependent
+    order and every run wrote different last bits (the demo's 12 s triangulation takes the
+    same time on one), which training then amplified into different networks.
     """
     import pycolmap
 
@@ -115,7 +118,7 @@ def triangulate_model(
         tmp = Path(tmp)
         rec = _build_inputs(views, features_path, matches_path, pairs, tmp / "database.db", max_epipolar_error)
         options = pycolmap.IncrementalPipelineOptions()
-        options.num_threads = num_threads
+        options.num_threads = 1
         # Points seen under small angles or reprojecting badly are filtered after
         # triangulation (COLMAP's defaults: 1.5°, 4 px).
         options.mapper.filter_min_tri_angle = options.triangulation.min_angle = min_tri_angle

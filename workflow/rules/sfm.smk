@@ -52,7 +52,7 @@ rule sfm:
         options=config["sfm"],
     log:
         "results/{dataset}/logs/sfm-{backbone}.log",
-    threads: 2
+    threads: 1  # deterministic: see triangulate_model
     resources:
         mem_mb=8000,
         runtime=120,

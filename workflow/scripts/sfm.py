@@ -14,6 +14,5 @@ with log_to_file(snakemake.log[0]):
         snakemake.input.matches,
         read_pairs(snakemake.input.pairs),
         snakemake.output[0],
-        num_threads=snakemake.threads,
         **snakemake.params.options,
     )
