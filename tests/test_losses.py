@@ -158,10 +158,16 @@ def test_corres_grid_candidates_same_as_positions(monkeypatch):
     ys, xs = torch.meshgrid(torch.linspace(3, 197, 15), torch.linspace(0, 200, 20) ** 1.1 / 2, indexing="ij")
     case["neg_tgt_pos"] = torch.stack([xs, ys], -1).reshape(-1, 2)
     case["tgt_pos"][:5] = case["neg_tgt_pos"][:5] + torch.tensor([20.0, 0.0])  # exactly safe_radius away
-    idx, valid = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], 20.0)
-    monkeypatch.setattr(losses, "_CHUNK_ELEMENTS", 1000)
-    idx_g, valid_g = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], 20.0, grid=(15, 20))
-    assert torch.equal(idx, idx_g) and torch.equal(valid, valid_g)
+    # Far off the grid along x, along y, along both: no cell inside on that axis.
+    case["tgt_pos"][5:8] = torch.tensor([[-2000.0, 100.0], [100.0, 3000.0], [-2000.0, -2000.0]])
+    case["src_desc"][5:8] = case["neg_tgt_desc"][0]  # their hardest negative is cell 0: it must not be masked
+    for radius in (20.0, 1000.0):  # 1000: every cell inside for the on-grid queries
+        idx, valid = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], radius)
+        monkeypatch.setattr(losses, "_CHUNK_ELEMENTS", 1000)
+        idx_g, valid_g = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], radius, grid=(15, 20))
+        monkeypatch.undo()
+        assert torch.equal(idx, idx_g) and torch.equal(valid, valid_g)
+    assert valid_g[5:8].all() and not valid_g[8:].any()
     assert corres_loss(**case, neg_tgt_grid=(15, 20)).item() == corres_loss(**case).item()
 
 

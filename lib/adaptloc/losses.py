@@ -28,14 +28,38 @@ def _safe_sqrt(x: torch.Tensor) -> torch.Tensor:
     return torch.where(positive, torch.sqrt(torch.where(positive, x, torch.ones_like(x))), torch.zeros_like(x))
 
 
+def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
+    """sim[i, r·w + c] = −inf for every grid cell (r, c) inside safe_radius of query i.
+
+    Along each axis the cells inside the radius are a contiguous run (the grid's
+    coordinates increase), so the inside set is a rectangle of runs: only those cells are
+    written, not an N×M mask. Same cells as the per-axis comparison, so the same result.
+    """
+    h, w = grid
+    near_x = (query_pos[:, None, 0] - cand_pos[None, :w, 0]).abs() <= safe_radius  # N×w
+    near_y = (query_pos[:, None, 1] - cand_pos[None, ::w, 1]).abs() <= safe_radius  # N×h
+    nx, ny = near_x.sum(1), near_y.sum(1)
+    kx, ky = int(nx.max()), int(ny.max())
+    if kx == 0 or ky == 0:
+        return
+    x0, y0 = near_x.int().argmax(1), near_y.int().argmax(1)  # first cell of each run
+    # Runs shorter than the longest repeat their last cell (writing −inf twice is harmless).
+    cols = x0[:, None] + torch.minimum(torch.arange(kx, device=sim.device)[None], (nx - 1).clamp_min(0)[:, None])
+    rows = y0[:, None] + torch.minimum(torch.arange(ky, device=sim.device)[None], (ny - 1).clamp_min(0)[:, None])
+    cells = (rows[:, :, None] * w + cols[:, None, :]).reshape(len(sim), kx * ky)
+    empty = ((nx == 0) | (ny == 0))[:, None]  # nothing inside: write the values back unchanged
+    inf = torch.full(cells.shape, -math.inf, dtype=sim.dtype, device=sim.device)
+    sim.scatter_(1, cells, torch.where(empty, sim.gather(1, cells), inf))
+
+
 @torch.no_grad()
 def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None):
     """Index of the most similar candidate outside `safe_radius` of each query's position.
 
     query N×D at query_pos N×2, cand M×D at cand_pos M×2. "Outside" is D2-Net's
     max(|dx|, |dy|) > safe_radius. grid=(h, w) says cand_pos is a row-major h×w grid
-    (cand_pos[i·w + j] = (x_j, y_i), a dense map's cells): the inside mask is then the
-    outer product of a row and a column mask, the same mask in a fraction of the time.
+    (cand_pos[i·w + j] = (x_j, y_i), a dense map's cells): the inside set is then a
+    rectangle of cells, written directly: the same result in a fraction of the time.
     Returns (idx N long, valid N bool); valid is False where every candidate is inside
     the radius. No gradient: the caller gathers cand.index_select(0, idx).
     """
@@ -55,12 +79,9 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None)
                 (query_pos[sl, None, 0] - cand_pos[None, :, 0]).abs(),
                 (query_pos[sl, None, 1] - cand_pos[None, :, 1]).abs(),
             ) <= safe_radius
+            sim.masked_fill_(inside, -math.inf)
         else:
-            h, w = grid
-            near_x = (query_pos[sl, None, 0] - cand_pos[None, :w, 0]).abs() <= safe_radius
-            near_y = (query_pos[sl, None, 1] - cand_pos[None, ::w, 1]).abs() <= safe_radius
-            inside = (near_y[:, :, None] & near_x[:, None, :]).reshape(len(sim), m)
-        sim.masked_fill_(inside, -math.inf)
+            _fill_grid_window(sim, query_pos[sl], cand_pos, grid, safe_radius)
         best, idx[sl] = sim.max(dim=1)
         valid[sl] = best > -math.inf
     return idx, valid
@@ -136,13 +157,18 @@ def corres_loss(
     return (weights * hinge).sum() / weights.sum().clamp_min(torch.finfo(weights.dtype).tiny)
 
 
-def _word_groups(words, min_samples: int, device):
-    """(indices of each word with >= min_samples correspondences, words skipped)."""
-    words = torch.as_tensor(words, device=device).reshape(-1)
+def _word_blocks(words, min_samples: int, *tensors: torch.Tensor):
+    """The rows of each tensor grouped by visual word, for the words with >= min_samples
+    rows (ascending word id, rows in input order): (one list of blocks per tensor, words
+    skipped). One gather and one split per tensor: the backward is one concatenation, not
+    a scatter per word."""
+    words = torch.as_tensor(words, device=tensors[0].device).reshape(-1)
     present, inverse, counts = torch.unique(words, return_inverse=True, return_counts=True)
-    used = [k for k, c in enumerate(counts.tolist()) if c >= min_samples]
-    groups = [torch.nonzero(inverse == k).reshape(-1) for k in used]
-    return groups, len(present) - len(used)
+    order = torch.argsort(inverse, stable=True)
+    sizes = counts.tolist()
+    used = [k for k, c in enumerate(sizes) if c >= min_samples]
+    blocks = [[chunks[k] for k in used] for chunks in (torch.split(t.index_select(0, order), sizes) for t in tensors)]
+    return blocks, len(present) - len(used)
 
 
 def _check_word_inputs(src_desc, tgt_desc, words, min_samples, least):
@@ -168,8 +194,8 @@ def vw_coral_loss(
     the others present are skipped and counted. Zero (in the graph) if K = 0.
     """
     _check_word_inputs(src_desc, tgt_desc, words, min_samples, least=2)
-    groups, skipped = _word_groups(words, min_samples, src_desc.device)
-    if not groups:
+    (src, tgt), skipped = _word_blocks(words, min_samples, src_desc, tgt_desc)
+    if not src:
         return _zero(tgt_desc), 0, skipped
     d = src_desc.shape[1]
 
@@ -177,8 +203,8 @@ def vw_coral_loss(
         x = x - x.mean(0, keepdim=True)
         return x.T @ x / (len(x) - 1)
 
-    terms = [((cov(src_desc[g]) - cov(tgt_desc[g])) ** 2).sum() for g in groups]
-    return torch.stack(terms).mean() / (4 * d * d), len(groups), skipped
+    terms = [((cov(s) - cov(t)) ** 2).sum() for s, t in zip(src, tgt)]
+    return torch.stack(terms).mean() / (4 * d * d), len(src), skipped
 
 
 def _pairwise_distances(x: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
@@ -206,15 +232,15 @@ def cd_sos_loss(
     at identical domains is exactly 0.
     """
     _check_word_inputs(src_desc, tgt_desc, words, min_samples, least=2)
-    groups, skipped = _word_groups(words, min_samples, src_desc.device)
-    if not groups:
+    (src, tgt), skipped = _word_blocks(words, min_samples, src_desc, tgt_desc)
+    if not src:
         return _zero(tgt_desc), 0, skipped
     terms = []
-    for g in groups:
-        diff = _pairwise_distances(src_desc[g]) - _pairwise_distances(tgt_desc[g])
-        off_diagonal = ~torch.eye(len(g), dtype=torch.bool, device=diff.device)
-        terms.append(_safe_sqrt((diff[off_diagonal] ** 2).sum()) / len(g))
-    return torch.stack(terms).mean(), len(groups), skipped
+    for s, t in zip(src, tgt):
+        off_diagonal = 1 - torch.eye(len(s), dtype=s.dtype, device=s.device)  # i ≠ j: exact zeros, no gradient
+        diff = (_pairwise_distances(s) - _pairwise_distances(t)) * off_diagonal
+        terms.append(_safe_sqrt((diff ** 2).sum()) / len(s))
+    return torch.stack(terms).mean(), len(src), skipped
 
 
 def softmatch_loss(
