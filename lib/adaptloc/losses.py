@@ -32,8 +32,8 @@ def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
     """sim[i, r·w + c] = −inf for every grid cell (r, c) inside safe_radius of query i.
 
     Along each axis the cells inside the radius are a contiguous run (the grid's
-    coordinates increase), so the inside set is a rectangle of runs: only those cells are
-    written, not an N×M mask. Same cells as the per-axis comparison, so the same result.
+    coordinates increase), so the inside set is a row run × a column run: only those cells
+    are written, not an N×M mask. Same cells as the per-axis comparison, so the same result.
     """
     h, w = grid
     near_x = (query_pos[:, None, 0] - cand_pos[None, :w, 0]).abs() <= safe_radius  # N×w
