@@ -167,7 +167,7 @@ def test_corres_grid_candidates_same_as_positions(monkeypatch):
         idx_g, valid_g = losses._hardest_negatives(case["src_desc"], case["tgt_pos"], case["neg_tgt_desc"], case["neg_tgt_pos"], radius, grid=(15, 20))
         monkeypatch.undo()
         assert torch.equal(idx, idx_g) and torch.equal(valid, valid_g)
-    assert valid_g[5:8].all() and not valid_g[8:].any()
+    assert valid_g[5:8].all() and not valid_g[8:].any()  # radius 1000: only the off-grid queries have negatives
     assert corres_loss(**case, neg_tgt_grid=(15, 20)).item() == corres_loss(**case).item()
 
 
