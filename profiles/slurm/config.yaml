@@ -42,7 +42,7 @@ set-threads:
   reference_features: 8
   reference_pairs: 1
   reference_matches: 8
-  sfm: 8
+  sfm: 1                       # one thread: bit-identical models on every run (triangulate_model)
   vocabulary: 8
   pretrained_query_features: 8
   retrieval_pairs: 4
