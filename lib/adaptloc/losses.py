@@ -35,7 +35,7 @@ def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
     coordinates increase), so the inside set is a row run × a column run: only those cells
     are written, not an N×M mask. Same cells as the per-axis comparison, so the same result.
     """
-    h, w = grid
+    w = grid[1]
     near_x = (query_pos[:, None, 0] - cand_pos[None, :w, 0]).abs() <= safe_radius  # N×w
     near_y = (query_pos[:, None, 1] - cand_pos[None, ::w, 1]).abs() <= safe_radius  # N×h
     nx, ny = near_x.sum(1), near_y.sum(1)
