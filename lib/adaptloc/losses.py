@@ -29,7 +29,7 @@ def _safe_sqrt(x: torch.Tensor) -> torch.Tensor:
 
 
 def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
-    """sim[i, r·w + c] = −inf for every grid cell (r, c) inside safe_radius of query i.
+    """In place: sim[i, r·w + c] = −inf for every grid cell (r, c) inside safe_radius of query i.
 
     Along each axis the cells inside the radius are a contiguous run (the grid's
     coordinates increase), so the inside set is a row run × a column run: only those cells
