@@ -11,6 +11,7 @@ from . import logger
 from .backbones import build_backbone
 from .correspondences import read_correspondences
 from .datasets import load_dataset
+from .io.files import atomic_write
 from .losses import LOSSES
 from .splits import read_split
 from .sweeps import shot_subset
@@ -73,13 +74,10 @@ STATISTICS_COLUMNS = ["loss", "mean", "std", "grad_norm"]
 
 
 def write_statistics(stats: dict[str, LossStatistics], path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     rows = [dict(loss=n, mean=s.mean, std=s.std, grad_norm=s.grad_norm) for n, s in stats.items()]
-    tmp = path.with_name(path.name + ".tmp")
-    pd.DataFrame(rows, columns=STATISTICS_COLUMNS).to_csv(tmp, index=False)
-    tmp.replace(path)
-    return path
+    with atomic_write(path) as tmp:
+        pd.DataFrame(rows, columns=STATISTICS_COLUMNS).to_csv(tmp, index=False)
+    return Path(path)
 
 
 def read_statistics(path: Path) -> dict[str, LossStatistics]:

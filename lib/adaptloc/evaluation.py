@@ -12,6 +12,7 @@ import pandas as pd
 from . import logger
 from .datasets.base import Dataset
 from .geometry import Pose, pose_errors
+from .io.files import atomic_write
 
 RECALL_COLUMNS = ["method", "condition", "threshold_m", "threshold_deg", "recall", "n_queries"]
 DEFAULT_THRESHOLDS = ((0.25, 2.0), (0.5, 5.0), (5.0, 10.0))
@@ -42,12 +43,9 @@ def recall_table(method: str, dataset: Dataset, test_names: dict[str, list[str]]
 
 
 def write_csv(df: pd.DataFrame, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    df.to_csv(tmp, index=False, float_format="%.4g")
-    tmp.replace(path)
-    return path
+    with atomic_write(path) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.4g")
+    return Path(path)
 
 
 def aggregate(paths: list[Path]) -> pd.DataFrame:

@@ -10,6 +10,7 @@ import pandas as pd
 
 from . import logger
 from .datasets.base import Dataset, DatasetError
+from .io.files import atomic_write
 
 SPLIT_COLUMNS = ["name", "condition", "split"]
 
@@ -57,12 +58,9 @@ def name_rank(name: str, condition: str, seed: int) -> str:
 
 
 def write_split(split: pd.DataFrame, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    split.to_csv(tmp, index=False)
-    tmp.replace(path)
-    return path
+    with atomic_write(path) as tmp:
+        split.to_csv(tmp, index=False)
+    return Path(path)
 
 
 def read_split(path: Path) -> pd.DataFrame:

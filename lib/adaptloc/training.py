@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ from tqdm import tqdm
 from . import logger
 from .backbones.base import Backbone
 from .correspondences import PairCorrespondences
+from .io.files import atomic_write
 from .io.checkpoints import CheckpointFileError, load_checkpoint
 from .io.h5 import REBUILD, open_h5
 from .io.images import read_image
@@ -320,10 +320,8 @@ def matching_quality(backbone: Backbone, pairs: list[Pair], cache: TargetCache, 
 def save_trainable(path: Path, backbone_name: str, state: dict, meta: dict) -> None:
     """A checkpoint: the trainable part's state dict and `meta` (plain values only, so
     that it loads with weights_only=True), written through a temporary name."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save({"backbone": backbone_name, "state_dict": state, **meta}, tmp)
-    os.replace(tmp, path)
+    with atomic_write(path) as tmp:
+        torch.save({"backbone": backbone_name, "state_dict": state, **meta}, tmp)
 
 
 def trainable_state(backbone: Backbone) -> dict[str, torch.Tensor]:
@@ -415,11 +413,8 @@ def train(backbone: Backbone, train_pairs: list[Pair], val_pairs: list[Pair], ca
 
 
 def _write_log(rows: list[dict], path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_write(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, LOG_COLUMNS, restval="")
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
-    os.replace(tmp, path)

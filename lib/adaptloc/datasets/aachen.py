@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..camera import Camera
 from ..io.colmap import has_model, read_registered_images
+from ..io.files import token_lines
 from .base import IMAGE_SUFFIXES, Dataset, DatasetError, View, first_names
 from .ground_truth import attach_ground_truth
 
@@ -26,19 +27,15 @@ MODEL_V1_0_NVM = Path("3D-models/aachen_cvpr2018_db.nvm")
 def read_query_intrinsics(path: Path) -> list[View]:
     """Parse `name MODEL width height params...`, one query per line."""
     views = []
-    with open(path) as f:
-        for lineno, line in enumerate(f, 1):
-            tokens = line.split()
-            if not tokens or tokens[0].startswith("#"):
-                continue
-            try:
-                camera = Camera.from_tokens(tokens[1:])
-            except ValueError as e:
-                raise DatasetError(
-                    f"{path}:{lineno}: malformed intrinsics line ({e}); "
-                    "expected 'name MODEL width height params...'"
-                ) from None
-            views.append(View(tokens[0], camera))
+    for lineno, tokens in token_lines(path):
+        try:
+            camera = Camera.from_tokens(tokens[1:])
+        except ValueError as e:
+            raise DatasetError(
+                f"{path}:{lineno}: malformed intrinsics line ({e}); "
+                "expected 'name MODEL width height params...'"
+            ) from None
+        views.append(View(tokens[0], camera))
     if not views:
         raise DatasetError(f"{path}: no queries listed")
     return views

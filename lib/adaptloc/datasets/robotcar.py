@@ -58,8 +58,9 @@ import numpy as np
 
 from ..camera import Camera
 from ..geometry import Pose
+from ..io.files import token_lines
 from ..io.nvm import read_nvm
-from .base import IMAGE_SUFFIXES, Dataset, DatasetError, View
+from .base import IMAGE_SUFFIXES, Dataset, DatasetError, View, first_names
 from .ground_truth import attach_ground_truth
 
 CONDITIONS = ("dawn", "dusk", "night", "night-rain", "overcast-summer", "overcast-winter", "rain", "snow", "sun")
@@ -142,36 +143,32 @@ def read_v2_train(path: Path, cameras: dict[str, Camera]) -> dict[str, list[View
     'name m11 m12 m13 m14 ... m44' holding the camera-to-world matrix."""
     pool: dict[str, list[View]] = {}
     seen = set()
-    with open(path) as f:
-        for lineno, line in enumerate(f, 1):
-            tokens = line.split()
-            if not tokens or tokens[0].startswith("#"):
-                continue
-            where = f"{path}:{lineno}"
-            if len(tokens) != 17:
-                raise DatasetError(
-                    f"{where}: expected 'name' and a camera-to-world 4×4 matrix row by row (17 fields), got {len(tokens)}"
-                )
-            try:
-                M = np.array(tokens[1:], dtype=np.float64).reshape(4, 4)
-            except ValueError:
-                raise DatasetError(f"{where}: non-numeric matrix in {line.strip()[:80]!r}") from None
-            R = M[:3, :3]
-            if not (np.allclose(M[3], [0, 0, 0, 1], atol=1e-6) and np.allclose(R @ R.T, np.eye(3), atol=1e-3)
-                    and np.linalg.det(R) > 0):
-                raise DatasetError(f"{where}: not a rigid camera-to-world matrix (rotation, then last row 0 0 0 1)")
-            name = image_name(tokens[0])
-            parts = name.split("/")
-            if len(parts) != 3 or parts[0] not in CONDITIONS:
-                raise DatasetError(
-                    f"{where}: image {tokens[0]!r} is not '{{condition}}/{{camera}}/{{timestamp}}.png' "
-                    f"with a condition among {', '.join(CONDITIONS)}"
-                )
-            if name in seen:
-                raise DatasetError(f"{where}: duplicate image {tokens[0]!r}")
-            seen.add(name)
-            view = View(name, _camera_of(name, cameras, where), Pose(R, M[:3, 3]).inverse())
-            pool.setdefault(parts[0], []).append(view)
+    for lineno, tokens in token_lines(path):
+        where = f"{path}:{lineno}"
+        if len(tokens) != 17:
+            raise DatasetError(
+                f"{where}: expected 'name' and a camera-to-world 4×4 matrix row by row (17 fields), got {len(tokens)}"
+            )
+        try:
+            M = np.array(tokens[1:], dtype=np.float64).reshape(4, 4)
+        except ValueError:
+            raise DatasetError(f"{where}: non-numeric matrix in {' '.join(tokens)[:80]!r}") from None
+        R = M[:3, :3]
+        if not (np.allclose(M[3], [0, 0, 0, 1], atol=1e-6) and np.allclose(R @ R.T, np.eye(3), atol=1e-3)
+                and np.linalg.det(R) > 0):
+            raise DatasetError(f"{where}: not a rigid camera-to-world matrix (rotation, then last row 0 0 0 1)")
+        name = image_name(tokens[0])
+        parts = name.split("/")
+        if len(parts) != 3 or parts[0] not in CONDITIONS:
+            raise DatasetError(
+                f"{where}: image {tokens[0]!r} is not '{{condition}}/{{camera}}/{{timestamp}}.png' "
+                f"with a condition among {', '.join(CONDITIONS)}"
+            )
+        if name in seen:
+            raise DatasetError(f"{where}: duplicate image {tokens[0]!r}")
+        seen.add(name)
+        view = View(name, _camera_of(name, cameras, where), Pose(R, M[:3, 3]).inverse())
+        pool.setdefault(parts[0], []).append(view)
     return pool
 
 
@@ -180,25 +177,21 @@ def read_v2_test(path: Path, image_root: Path) -> dict[str, list[str]]:
     is found under the condition whose folder holds it."""
     found: dict[str, list[str]] = {c: [] for c in CONDITIONS}
     unknown, ambiguous = [], []
-    with open(path) as f:
-        for lineno, line in enumerate(f, 1):
-            tokens = line.split()
-            if not tokens or tokens[0].startswith("#"):
-                continue
-            parts = image_name(tokens[0]).split("/")
-            if len(parts) >= 3 and parts[-3] in CONDITIONS:
-                found[parts[-3]].append("/".join(parts[-3:]))
-                continue
-            if len(parts) < 2 or parts[-2] not in CAMERAS:
-                raise DatasetError(f"{path}:{lineno}: expected '[condition/]camera/timestamp.png', got {tokens[0]!r}")
-            where = [c for c in CONDITIONS if (image_root / c / parts[-2] / parts[-1]).exists()]
-            if len(where) == 1:
-                found[where[0]].append(f"{where[0]}/{parts[-2]}/{parts[-1]}")
-            else:
-                (ambiguous if where else unknown).append(tokens[0])
+    for lineno, tokens in token_lines(path):
+        parts = image_name(tokens[0]).split("/")
+        if len(parts) >= 3 and parts[-3] in CONDITIONS:
+            found[parts[-3]].append("/".join(parts[-3:]))
+            continue
+        if len(parts) < 2 or parts[-2] not in CAMERAS:
+            raise DatasetError(f"{path}:{lineno}: expected '[condition/]camera/timestamp.png', got {tokens[0]!r}")
+        where = [c for c in CONDITIONS if (image_root / c / parts[-2] / parts[-1]).exists()]
+        if len(where) == 1:
+            found[where[0]].append(f"{where[0]}/{parts[-2]}/{parts[-1]}")
+        else:
+            (ambiguous if where else unknown).append(tokens[0])
     if unknown or ambiguous:
-        problem = [f"{len(unknown)} test images are under no images/{{condition}}/ ({_first(unknown)})"] if unknown else []
-        problem += [f"{len(ambiguous)} are under several conditions ({_first(ambiguous)})"] if ambiguous else []
+        problem = [f"{len(unknown)} test images are under no images/{{condition}}/ ({first_names(unknown)})"] if unknown else []
+        problem += [f"{len(ambiguous)} are under several conditions ({first_names(ambiguous)})"] if ambiguous else []
         raise DatasetError(f"{path}: {'; '.join(problem)}; unzip every images/{{condition}}.zip into {image_root}")
     return found
 
@@ -212,16 +205,12 @@ def scan_queries(image_root: Path, exclude: set[str]) -> dict[str, list[str]]:
     }
 
 
-def _first(names: list[str], k: int = 5) -> str:
-    return ", ".join(names[:k]) + (" ..." if len(names) > k else "")
-
-
 def _require_images(image_root: Path, names: list[str], what: str) -> None:
     missing = [n for n in names if not (image_root / n).exists()]
     if missing:
         folders = sorted({n.split("/")[0] for n in missing})
         raise DatasetError(
-            f"{image_root}: {len(missing)} of {len(names)} {what} images are missing ({_first(missing)}); "
+            f"{image_root}: {len(missing)} of {len(names)} {what} images are missing ({first_names(missing)}); "
             f"unzip {', '.join(f'images/{c}.zip' for c in folders)} of {DOWNLOAD} into {image_root}"
         )
 
@@ -239,7 +228,7 @@ def _require_camera_folders(image_root: Path) -> None:
     if stray:
         raise DatasetError(
             f"{image_root}: {len(stray)} images are in no {'/'.join(CAMERAS)} camera folder, so they have no intrinsics "
-            f"({_first(stray)}); move each into images/{{condition}}/{{camera}}/ or away"
+            f"({first_names(stray)}); move each into images/{{condition}}/{{camera}}/ or away"
         )
 
 
@@ -272,7 +261,7 @@ def load_robotcar(root: Path, name: str = "robotcar", target_conditions: list[st
         _require_images(image_root, [n for ns in names.values() for n in ns], "test")
         overlap = sorted(train_names.intersection(n for ns in names.values() for n in ns))
         if overlap:
-            raise DatasetError(f"{root / V2_TEST}: {len(overlap)} test images are also training images ({_first(overlap)})")
+            raise DatasetError(f"{root / V2_TEST}: {len(overlap)} test images are also training images ({first_names(overlap)})")
     else:
         names = scan_queries(image_root, train_names)
     empty = [c for c in target_conditions if not names[c]]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 from pathlib import Path
 
 import h5py
@@ -19,6 +18,7 @@ import numpy as np
 
 from .. import __version__
 from ..backbones.base import Features
+from .files import atomic_write
 
 
 class DamagedFileError(OSError):
@@ -47,16 +47,9 @@ def open_h5(path: Path | str, mode: str = "r"):
 def atomic_h5(path: Path | str, attrs: dict | None = None):
     """Write an HDF5 file under a temporary name and rename it on success, so a failed or
     interrupted stage never leaves a half-written output."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with h5py.File(tmp, "w") as f:
-            set_attrs(f, attrs or {})
-            yield f
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_write(path) as tmp, h5py.File(tmp, "w") as f:
+        set_attrs(f, attrs or {})
+        yield f
 
 
 def set_attrs(obj, attrs: dict) -> None:
