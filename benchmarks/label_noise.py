@@ -14,9 +14,7 @@ import numpy as np  # noqa: I001  (before pycolmap: pycolmap must not load its o
 import argparse
 from pathlib import Path
 
-import yaml
-from snakemake.utils import validate
-
+from adaptloc.config import load_config
 from adaptloc.correspondences import build_correspondences, project
 from adaptloc.datasets import load_dataset
 from adaptloc.registration import read_registrations
@@ -53,8 +51,7 @@ def main():
 
     import pycolmap
 
-    config = yaml.safe_load((HERE.parent / "config.yaml").read_text())
-    validate(config, str(HERE.parent / "workflow" / "schemas" / "config.schema.yaml"))
+    config = load_config()
     dataset = load_dataset("demo", "synthetic", args.root, [args.condition])
     kept = [r for r in read_registrations(args.results / "registration" / f"{args.condition}.h5") if r.kept]
     targets = [(r.name, r.split, dataset.view(r.name).camera, dataset.view(r.name).pose) for r in kept]

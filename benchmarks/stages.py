@@ -25,6 +25,9 @@ from pathlib import Path
 
 import torch
 
+from adaptloc.config import load_config
+from adaptloc.methods import training_options
+
 HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 RESULTS = PROJECT / "results" / "demo"
@@ -85,7 +88,7 @@ def case_xfeat(rate: dict, size=(640, 480), n=20) -> list[dict]:
     from adaptloc.backbones import build_extractor
 
     ims = images(n, size)
-    ours = build_extractor("xfeat", {"max_keypoints": 4096}, "cpu")
+    ours = build_extractor("xfeat", load_config()["backbones"]["xfeat"] | {"max_keypoints": 4096}, "cpu")
     xfeat = ours.backbone.xfeat  # the same network object: only the wrappers differ
     tensors = [torch.from_numpy(im).permute(2, 0, 1)[None].float() for im in ims]
     ours.extract(ims[0]), xfeat.detectAndCompute(tensors[0], top_k=4096)
@@ -226,7 +229,9 @@ def case_localization(rate: dict, n=60) -> list[dict]:
     views = [ds.view(q) for q in names]
     feats, matches = RESULTS / "features" / "pretrained-queries.h5", RESULTS / "matches" / "pretrained-queries.h5"
     t = time.perf_counter()
-    results = localize_queries(views, pairs, feats, matches, RESULTS / "features" / "xfeat-db.h5", index, {})
+    loc = load_config()["localization"]
+    results = localize_queries(views, pairs, feats, matches, RESULTS / "features" / "xfeat-db.h5", index, {},
+                               ransac_max_error=loc["ransac_max_error"], min_inliers=loc["min_inliers"], fallback=loc["fallback"])
     stage = (time.perf_counter() - t) / len(views)
     # The floor: pycolmap's estimate_and_refine_absolute_pose alone on the same 2D–3D sets.
     pnp = []
@@ -257,13 +262,14 @@ def _training(rate: dict, reuse: bool, steps=6) -> list[dict]:
     from adaptloc.io.images import read_image
     from adaptloc.training import TargetCache, TrainingOptions, batch_losses, batches, load_pairs
 
-    backbone = build_backbone("xfeat", {}, "cpu")
+    config = load_config()
+    backbone = build_backbone("xfeat", config["backbones"]["xfeat"], "cpu")
     pairs = [p for p in read_correspondences(RESULTS / "correspondences" / "night.h5") if p.split == "train"]
     t = time.perf_counter()
     cache = TargetCache(backbone, ROOT / "images_upright", [p.target for p in pairs])
     cache_s = time.perf_counter() - t
     train = load_pairs(pairs, RESULTS / "features" / "xfeat-db.h5", cache, backbone.device)
-    opts = TrainingOptions()
+    opts = TrainingOptions.from_options(training_options(config["training"], "xfeat", {}, 0), config["backbones"]["xfeat"]["max_keypoints"])
     optimizer = torch.optim.Adam(backbone.trainable_parameters(), lr=1e-4)
     names = {"corres", "vw_coral", "cd_sos", "softmatch"}
     inputs = {n: backbone.preprocess(read_image(ROOT / "images_upright" / n))[0] for n in cache.trunks}

@@ -6,11 +6,30 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from adaptloc import methods
 from adaptloc.camera import Camera
+from adaptloc.config import load_config
 from adaptloc.datasets.base import View
 from adaptloc.geometry import Pose
 from adaptloc.io.colmap import write_views_model
 from adaptloc.io.poses import write_poses
+
+
+# config.yaml as the pipeline sees it (schema defaults filled in): tests call the library
+# with the pipeline's options, overriding only what a small fixture needs.
+PIPELINE = load_config()
+
+
+def pipeline_options(section: str, **overrides) -> dict:
+    return dict(PIPELINE[section]) | overrides
+
+
+def training_options(**overrides):
+    """The pipeline's TrainingOptions for XFeat, with `overrides`."""
+    from adaptloc.training import TrainingOptions
+
+    options = methods.training_options(PIPELINE["training"], "xfeat", {}, PIPELINE["datasets"]["demo"]["split"]["seed"])
+    return TrainingOptions.from_options(options | overrides, PIPELINE["backbones"]["xfeat"]["max_keypoints"])
 
 
 def random_pose(rng: np.random.Generator) -> Pose:

@@ -9,7 +9,7 @@ import pytest
 from adaptloc.camera import Camera
 from adaptloc.correspondences import build_correspondences, read_correspondences, unoccluded, write_correspondences
 from adaptloc.datasets.base import Dataset, View
-from adaptloc.evaluation import recall_table
+from adaptloc.evaluation import method_recall
 from adaptloc.geometry import Pose, pose_errors, qvec_to_rotmat
 from adaptloc.io.h5 import atomic_h5, read_matches, write_features, write_matches
 from adaptloc.localization import MapIndex, localize_queries
@@ -20,7 +20,7 @@ from adaptloc.registration import (LearnedCheck, TooFewImagesError, check_enough
 from adaptloc.sfm import triangulate_model
 from adaptloc.vocabulary import assign_words
 
-from .fixtures import CAMERA, observe, project, write_point_scene
+from .fixtures import CAMERA, observe, pipeline_options, project, write_point_scene
 
 
 def turn(deg: float) -> np.ndarray:
@@ -32,10 +32,10 @@ def turn(deg: float) -> np.ndarray:
 def world(tmp_path_factory):
     d = tmp_path_factory.mktemp("world")
     scene = write_point_scene(d)
-    pairs = pairs_from_poses(scene["views"], num_pairs=4, depth_range=(5.0, 20.0))
+    pairs = pairs_from_poses(scene["views"], **pipeline_options("pairs", num_pairs=4, depth_range=(5.0, 20.0)))
     match_features(d / "features.h5", pairs, d / "matches.h5")
     (d / "images").mkdir()
-    triangulate_model(scene["views"], d / "images", d / "features.h5", d / "matches.h5", pairs, d / "sfm", min_points=1000)
+    triangulate_model(scene["views"], d / "images", d / "features.h5", d / "matches.h5", pairs, d / "sfm", **pipeline_options("sfm", min_points=1000))
     # Targets: one among the references, one looking away (sees nothing of the scene).
     rng = np.random.default_rng(1)
     targets = [View("query/night/a.jpg", CAMERA, Pose.from_center(turn(5), [0.5, 0.2, 0.5])),
@@ -113,7 +113,7 @@ def test_correspondences_reproject_the_map_into_the_target(world, tmp_path):
     vocabulary = world["desc"][:8]
     pairs = build_correspondences([(target.name, "train", CAMERA, target.pose)], world["dir"] / "sfm",
                                   {v.name: v.pose for v in world["views"]}, world["dir"] / "features.h5", vocabulary,
-                                  max_pairs=3, min_correspondences=100)
+                                  **pipeline_options("correspondences", max_pairs=3, min_correspondences=100))
     assert len(pairs) == 3
     with h5py.File(world["dir"] / "features.h5", "r") as f:
         for p in pairs:
@@ -148,11 +148,13 @@ def test_localization_and_fallback(world):
     index = MapIndex.from_reconstruction(__import__("pycolmap").Reconstruction(str(d / "sfm")))
     ref_poses = {v.name: v.pose for v in world["views"]}
     pairs = {t.name: world["refs"] for t in world["targets"]}
-    results = localize_queries(world["targets"], pairs, d / "queries.h5", d / "query_matches.h5", d / "features.h5", index, ref_poses)
+    localization = pipeline_options("localization")
+    results = localize_queries(world["targets"], pairs, d / "queries.h5", d / "query_matches.h5", d / "features.h5", index, ref_poses,
+                               ransac_max_error=localization["ransac_max_error"], min_inliers=0, fallback="none")
     dt, dr = pose_errors(results[0].pose, world["targets"][0].pose)
     assert dt < 0.02 and dr < 0.1 and not results[0].fallback
     strict = localize_queries(world["targets"], pairs, d / "queries.h5", d / "query_matches.h5", d / "features.h5", index, ref_poses,
-                              min_inliers=100, fallback="top_retrieved")
+                              ransac_max_error=localization["ransac_max_error"], min_inliers=100, fallback="top_retrieved")
     assert strict[1].fallback and strict[1].pose is ref_poses[world["refs"][0]]
 
 
@@ -164,7 +166,8 @@ def test_recall_counts_missing_poses_as_misses_and_leaves_unknown_conditions_emp
         "day": [View("query/day/x.jpg", cam)],
     }, ["night"])
     poses = {"0.jpg": truth[0], "1.jpg": Pose.from_center(np.eye(3), [1.3, 0, 0]), "2.jpg": Pose.from_center(turn(7), truth[2].center)}
-    table, errors = recall_table("m", ds, {"night": [f"query/night/{i}.jpg" for i in range(4)], "day": ["query/day/x.jpg"]}, poses)
+    table, errors = method_recall("m", ds, {"night": [f"query/night/{i}.jpg" for i in range(4)], "day": ["query/day/x.jpg"]}, poses,
+                                  [(0.25, 2.0), (0.5, 5.0), (5.0, 10.0)])
     night = table[table.condition == "night"].set_index("threshold_m").recall
     assert night[0.25] == pytest.approx(25) and night[0.5] == pytest.approx(50) and night[5.0] == pytest.approx(75)
     assert table[table.condition == "night"].n_queries.eq(4).all()

@@ -17,7 +17,7 @@ from adaptloc.pairs import pairs_from_poses
 from adaptloc.sfm import SfMError, fundamental_from_poses, sampson_error, triangulate_model
 from adaptloc.vocabulary import assign_words, build_vocabulary
 
-from .fixtures import CAMERA, project, write_point_scene
+from .fixtures import CAMERA, pipeline_options, project, write_point_scene
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +84,7 @@ def test_pairs_need_overlapping_frusta():
     views = [View("a.jpg", CAMERA, Pose.from_center(np.eye(3), [0, 0, 0])),
              View("b.jpg", CAMERA, Pose.from_center(np.eye(3), [1, 0, 0])),
              View("c.jpg", CAMERA, away)]
-    assert pairs_from_poses(views, num_pairs=5) == [("a.jpg", "b.jpg")]
+    assert pairs_from_poses(views, **pipeline_options("pairs", num_pairs=5)) == [("a.jpg", "b.jpg")]
 
 
 def test_pairs_file_roundtrip_and_unknown_names(tmp_path):
@@ -104,7 +104,7 @@ def test_sampson_error_is_zero_for_true_correspondences(scene):
 
 
 def test_matching_and_triangulation_recover_the_scene(scene, tmp_path):
-    pairs = pairs_from_poses(scene["views"], num_pairs=4, depth_range=(5.0, 20.0))
+    pairs = pairs_from_poses(scene["views"], **pipeline_options("pairs", num_pairs=4, depth_range=(5.0, 20.0)))
     assert len(pairs) == 10
     match_features(scene["dir"] / "features.h5", pairs, tmp_path / "matches.h5")
     with h5py.File(tmp_path / "matches.h5", "r") as f:
@@ -113,7 +113,7 @@ def test_matching_and_triangulation_recover_the_scene(scene, tmp_path):
         assert len(m) > 1000 and np.array_equal(m_rev, m[:, ::-1])
     (tmp_path / "images").mkdir()
     out = triangulate_model(scene["views"], tmp_path / "images", scene["dir"] / "features.h5", tmp_path / "matches.h5",
-                            pairs, tmp_path / "sfm", min_points=1000)
+                            pairs, tmp_path / "sfm", **pipeline_options("sfm", min_points=1000))
     import pycolmap
 
     rec = pycolmap.Reconstruction(str(out))
@@ -123,7 +123,7 @@ def test_matching_and_triangulation_recover_the_scene(scene, tmp_path):
     assert np.median(errors) < 0.05
     with pytest.raises(SfMError, match="too few"):
         triangulate_model(scene["views"], tmp_path / "images", scene["dir"] / "features.h5", tmp_path / "matches.h5",
-                          pairs[:1], tmp_path / "sfm_small", min_points=10_000)
+                          pairs[:1], tmp_path / "sfm_small", **pipeline_options("sfm", min_points=10_000))
     assert not (tmp_path / "sfm_small").exists()
 
 

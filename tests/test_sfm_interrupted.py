@@ -14,7 +14,7 @@ from adaptloc.matching import match_features
 from adaptloc.pairs import pairs_from_poses
 from adaptloc.sfm import triangulate_model
 
-from .fixtures import write_point_scene
+from .fixtures import pipeline_options, write_point_scene
 
 # The child runs the real triangulate_model and stops at `stage` (announcing it in a file)
 # so that the kill lands at a known point: "database" half-way through filling the COLMAP
@@ -55,11 +55,11 @@ sfm.triangulate_model(**args)
 def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("sfm_inputs")
     scene = write_point_scene(d, n_points=1500)
-    pairs = pairs_from_poses(scene["views"], num_pairs=4, depth_range=(5.0, 20.0))
+    pairs = pairs_from_poses(scene["views"], **pipeline_options("pairs", num_pairs=4, depth_range=(5.0, 20.0)))
     match_features(d / "features.h5", pairs, d / "matches.h5")
     (d / "images").mkdir()
     return dict(views=scene["views"], image_root=d / "images", features_path=d / "features.h5",
-                matches_path=d / "matches.h5", pairs=pairs, min_points=100)
+                matches_path=d / "matches.h5", pairs=pairs, **pipeline_options("sfm", min_points=100))
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,10 @@ import torch
 
 from adaptloc import training
 from adaptloc.backbones.xfeat import XFeatBackbone
-from adaptloc.training import (SCORE_WEIGHTS, LossStatistics, Pair, TargetCache, TrainingError, TrainingOptions, load_trainable,
+from adaptloc.training import (SCORE_WEIGHTS, LossStatistics, Pair, TargetCache, TrainingError, load_trainable,
                                matching_quality, resolve_weights, train, triplet_weights)
+
+from .fixtures import training_options
 
 
 class ImageCache(TargetCache):
@@ -45,7 +47,7 @@ def test_training_updates_only_the_trainable_part_and_logs_every_step(setup, tmp
     backbone, cache, pair = setup
     frozen = {n: p.detach().clone() for n, p in backbone.net.named_parameters() if not n.startswith("block_fusion")}
     trained = {n: p.detach().clone() for n, p in backbone.net.block_fusion.named_parameters()}
-    opts = TrainingOptions(lr=1e-3, steps=4, batch_size=1, val_every=2, max_correspondences=128, max_detections=256, select_by="loss")
+    opts = training_options(lr=1e-3, steps=4, batch_size=1, val_every=2, max_correspondences=128, max_detections=256, select_by="loss")
     weights = resolve_weights({"corres": 1.0, "softmatch": 0.5}, None)
     train(backbone, [pair], [pair], cache, weights, opts, tmp_path / "model.pt", tmp_path / "log.csv")
     assert all(torch.equal(p, frozen[n]) for n, p in backbone.net.named_parameters() if n in frozen)
@@ -68,7 +70,7 @@ def test_non_finite_loss_stops_with_the_step_and_keeps_the_last_good_checkpoint(
         return {n: v * float("inf") for n, v in losses.items()} if len(calls) > 3 else losses
 
     monkeypatch.setattr(training, "batch_losses", diverging)
-    opts = TrainingOptions(lr=1e-3, steps=10, batch_size=1, val_every=2, max_correspondences=64, max_detections=128)
+    opts = training_options(lr=1e-3, steps=10, batch_size=1, val_every=2, max_correspondences=64, max_detections=128)
     with pytest.raises(TrainingError, match=r"non-finite loss corres, total at step 3; the checkpoint of step 0 is kept in .*last_good.pt"):
         train(backbone, [pair], [pair], cache, {"corres": 1.0}, opts, tmp_path / "model.pt", tmp_path / "log.csv")
     assert load_trainable(backbone, tmp_path / "last_good.pt")["step"] == 0  # the infinite validation at step 2 never won
@@ -127,7 +129,7 @@ def test_checkpoint_by_matches_with_patience_and_written_only_at_the_end(setup, 
         return real_train_step(*args, **kwargs)
 
     monkeypatch.setattr(training, "batch_losses", watch)
-    opts = TrainingOptions(lr=1e-3, steps=20, batch_size=1, val_every=2, max_correspondences=64, patience=2)
+    opts = training_options(lr=1e-3, steps=20, batch_size=1, val_every=2, max_correspondences=64, patience=2)
     train(backbone, [pair], [pair], cache, {"corres": 1.0}, opts, tmp_path / "model.pt", tmp_path / "log.csv")
     log = pd.read_csv(tmp_path / "log.csv")
     assert log[log.split == "val"].step.tolist() == [0, 2, 4, 6]  # 2 validations without a better one
@@ -138,7 +140,7 @@ def test_checkpoint_by_matches_with_patience_and_written_only_at_the_end(setup, 
 def test_no_validation_pairs_is_an_error(setup, tmp_path):
     backbone, cache, pair = setup
     with pytest.raises(TrainingError, match="no validation pairs"):
-        train(backbone, [pair], [], cache, {"corres": 1.0}, TrainingOptions(steps=1), tmp_path / "m.pt", tmp_path / "l.csv")
+        train(backbone, [pair], [], cache, {"corres": 1.0}, training_options(steps=1), tmp_path / "m.pt", tmp_path / "l.csv")
 
 
 def test_batch_targets_run_in_batch_order(setup, monkeypatch):
@@ -152,7 +154,7 @@ def test_batch_targets_run_in_batch_order(setup, monkeypatch):
     batch = [Pair(n, *[getattr(pair, f) for f in ("src_desc", "src_scores", "src_xy", "tgt_xy", "words", "ref_desc", "ref_xy", "src_index")]) for n in names[::-1]]
     order, head = [], backbone.head
     monkeypatch.setattr(backbone, "head", lambda trunk: order.append(next(n for n in names if cache.trunks[n] is trunk)) or head(trunk))
-    training.batch_losses(backbone, batch, cache, TrainingOptions(max_correspondences=16), {"corres"})
+    training.batch_losses(backbone, batch, cache, training_options(max_correspondences=16), {"corres"})
     assert order == names[::-1]
 
 
@@ -176,7 +178,7 @@ def test_finetune_twice_on_one_thread_gives_the_same_network(setup, tmp_path):
         states = []
         for run in range(2):
             backbone.trainable_module().load_state_dict(start)
-            opts = TrainingOptions(lr=1e-3, steps=3, batch_size=1, val_every=3, max_correspondences=128, score_weights="detached")
+            opts = training_options(lr=1e-3, steps=3, batch_size=1, val_every=3, max_correspondences=128, score_weights="detached")
             train(backbone, [pair], [pair], cache, {"corres": 1.0}, opts, tmp_path / f"m{run}.pt", tmp_path / f"l{run}.csv")
             states.append(training.trainable_state(backbone))
     finally:

@@ -2,7 +2,6 @@
 one target condition, from the files the earlier stages wrote."""
 from __future__ import annotations
 
-from dataclasses import fields
 from pathlib import Path
 
 import pandas as pd
@@ -13,23 +12,10 @@ from .correspondences import read_correspondences
 from .datasets import load_dataset
 from .io.files import atomic_write
 from .losses import LOSSES
+from .methods import MethodSpec
 from .splits import read_split
 from .sweeps import shot_subset
-from .training import LossStatistics, TargetCache, TrainingOptions, load_pairs, loss_statistics, resolve_weights, train
-
-# Keys of a method's training options that are not TrainingOptions fields: they choose the
-# training data (`shots`) or the weights (`weighting`), and are used here.
-_DATA_KEYS = ("shots", "shots_seed", "weighting")
-
-
-def training_options(options: dict, backbone_options: dict) -> TrainingOptions:
-    known = {f.name for f in fields(TrainingOptions)}
-    unknown = sorted(set(options) - known - set(_DATA_KEYS))
-    if unknown:
-        raise ValueError(f"unknown training options {unknown}; expected some of {sorted(known)}")
-    return TrainingOptions(**{k: v for k, v in options.items() if k in known},
-                           max_keypoints=backbone_options.get("max_keypoints", TrainingOptions.max_keypoints))
-
+from .training import LossOptions, LossStatistics, TargetCache, TrainingOptions, load_pairs, loss_statistics, resolve_weights, train
 
 def _prepare(dataset: dict, backbone_name: str, backbone_options: dict, device: str, correspondences: Path, features: Path,
              training: dict, split: Path | None):
@@ -60,11 +46,11 @@ def few_shot_pairs(pairs: list, split: Path | None, shots: int, seed: int) -> li
     return kept
 
 
-def statistics_stage(dataset: dict, backbone_name: str, backbone_options: dict, training: dict, device: str,
-                     correspondences: Path, features: Path, output: Path, split: Path | None = None) -> Path:
+def measure_statistics(*, dataset: dict, backbone: str, backbone_options: dict, options: dict, device: str,
+                       correspondences: Path, features: Path, split: Path | None, output: Path) -> Path:
     """Every loss's mean, std and gradient norm under the starting network (`output`, CSV)."""
-    backbone, cache, train_pairs, _ = _prepare(dataset, backbone_name, backbone_options, device, correspondences, features, training, split)
-    stats = loss_statistics(backbone, train_pairs, cache, training_options(training, backbone_options))
+    net, cache, train_pairs, _ = _prepare(dataset, backbone, backbone_options, device, correspondences, features, options, split)
+    stats = loss_statistics(net, train_pairs, cache, LossOptions.from_options(options, backbone_options["max_keypoints"]))
     for name, s in stats.items():
         logger.info("%-9s mean %.5f std %.5f gradient norm %.4g", name, s.mean, s.std, s.grad_norm)
     return write_statistics(stats, output)
@@ -88,19 +74,21 @@ def read_statistics(path: Path) -> dict[str, LossStatistics]:
     return {r.loss: LossStatistics(float(r.mean), float(r.std), float(r.grad_norm)) for r in df.itertuples()}
 
 
-def adapt(dataset: dict, backbone_name: str, backbone_options: dict, weights: dict, training: dict, device: str,
-          correspondences: Path, features: Path, statistics: Path | None, model_path: Path, log_path: Path,
-          split: Path | None = None) -> Path:
-    """Train one method (its loss weights) for one condition; returns the model path."""
+def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str,
+                 correspondences: Path, features: Path, statistics: Path | None, split: Path | None, model: Path,
+                 log: Path) -> Path:
+    """Train one method for one condition; `statistics` is read when its weights are 'auto'.
+    The checkpoint records the resolved weights and options (see training.train)."""
+    training = method.training
     weighting = training["weighting"]
-    lambdas = resolve_weights(weights, read_statistics(statistics) if statistics else None, weighting)
-    logger.info("loss weights (%s weighting): %s", weighting, ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
-    backbone, cache, train_pairs, val_pairs = _prepare(dataset, backbone_name, backbone_options, device, correspondences, features, training, split)
-    opts = training_options(training, backbone_options)
+    lambdas = resolve_weights(method.weights, read_statistics(statistics) if statistics else None, weighting)
+    logger.info("%s: loss weights (%s weighting): %s", method.name, weighting, ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
+    net, cache, train_pairs, val_pairs = _prepare(dataset, backbone, backbone_options, device, correspondences, features, training, split)
+    opts = TrainingOptions.from_options(training, backbone_options["max_keypoints"])
     logger.info("options: %s", opts)
-    provenance = dict(configured_weights=dict(weights), weighting=weighting, backbone_options=dict(backbone_options),
-                      correspondences=str(correspondences), shots=training.get("shots"))
-    return train(backbone, train_pairs, val_pairs, cache, lambdas, opts, model_path, log_path, provenance)
+    provenance = dict(configured_weights=dict(method.weights), weighting=weighting, backbone_options=dict(backbone_options),
+                      correspondences=str(correspondences), shots=method.shots)
+    return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, provenance)
 
 
 def model_for_condition(condition: str, target_conditions: list[str]) -> str:
@@ -109,24 +97,24 @@ def model_for_condition(condition: str, target_conditions: list[str]) -> str:
     return condition if condition in target_conditions else target_conditions[0]
 
 
-def adapted_query_features(dataset: dict, backbone_name: str, backbone_options: dict, device: str,
-                           test_names: dict[str, list[str]], models: dict[str, Path], output: Path, attrs: dict) -> Path:
-    """Test queries of every condition, each extracted with the model adapted for it."""
+def extract_adapted(*, dataset: dict, backbone: str, options: dict, device: str, names: dict[str, list[str]],
+                    models: dict[str, Path], output: Path, attrs: dict) -> Path:
+    """Queries of every condition (`names`), each extracted with the model adapted for it."""
     from .backbones import LearnedExtractor
     from .features import extract_groups
     from .training import load_trainable
 
     ds = load_dataset(**dataset)
-    backbone = build_backbone(backbone_name, backbone_options, device)
-    extractor = LearnedExtractor(backbone, backbone_options.get("max_keypoints", 4096))
+    net = build_backbone(backbone, options, device)
+    extractor = LearnedExtractor(net, options["max_keypoints"])
 
     def with_model(condition):
         def load():
             path = models[model_for_condition(condition, ds.target_conditions)]
-            meta = load_trainable(backbone, path)
+            meta = load_trainable(net, path)
             logger.info("%s queries: %s (step %s)", condition, path, meta.get("step"))
             return extractor
         return load
 
-    groups = [(with_model(c), names) for c, names in test_names.items()]
+    groups = [(with_model(c), n) for c, n in names.items()]
     return extract_groups(groups, ds.image_root, output, dict(attrs, models={c: str(p) for c, p in models.items()}))

@@ -78,14 +78,15 @@ def correspondences_for_target(
     pose: Pose,
     index: MapIndex,
     references: dict[str, tuple[Pose, np.ndarray]],
-    max_view_angle: float = 45.0,
-    max_scale_ratio: float = 2.0,
-    occlusion_cell: float = 8.0,
-    occlusion_tolerance: float = 0.1,
-    occlusion_neighbourhood: int = 1,
-    min_correspondences: int = 32,
-    max_pairs: int = 10,
-    border: float = 4.0,
+    *,
+    max_view_angle: float,
+    max_scale_ratio: float,
+    occlusion_cell: float,
+    occlusion_tolerance: float,
+    occlusion_neighbourhood: int,
+    min_correspondences: int,
+    max_pairs: int,
+    border: float,
 ) -> list[PairCorrespondences]:
     """Correspondences of one target image with its most covisible reference images.
 

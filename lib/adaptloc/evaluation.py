@@ -15,11 +15,10 @@ from .geometry import Pose, pose_errors
 from .io.files import atomic_write
 
 RECALL_COLUMNS = ["method", "condition", "threshold_m", "threshold_deg", "recall", "n_queries"]
-DEFAULT_THRESHOLDS = ((0.25, 2.0), (0.5, 5.0), (5.0, 10.0))
 
 
-def recall_table(method: str, dataset: Dataset, test_names: dict[str, list[str]], poses: dict[str, Pose],
-                 thresholds=DEFAULT_THRESHOLDS) -> tuple[pd.DataFrame, pd.DataFrame]:
+def method_recall(method: str, dataset: Dataset, test_names: dict[str, list[str]], poses: dict[str, Pose],
+                  thresholds: list[tuple[float, float]]) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(recall rows, per-query errors). `poses` is keyed by submission name;
     `test_names[condition]` lists the test queries by image name."""
     rows, errors = [], []

@@ -114,9 +114,10 @@ def localize_queries(
     db_features_path,
     index: MapIndex,
     reference_poses: dict[str, Pose],
-    ransac_max_error: float = 12.0,
-    min_inliers: int = 0,
-    fallback: str = "none",
+    *,
+    ransac_max_error: float,
+    min_inliers: int,
+    fallback: str,
 ) -> list[QueryResult]:
     """Localize each query view through its pairs. A query without a pose (or with fewer
     than `min_inliers`) gets the pose of its top retrieved image if `fallback` is
@@ -181,8 +182,8 @@ def run_localization(dataset, test_names: list[str], pairs: dict[str, list[str]]
         raise ValueError(f"{dataset.root}: {len(missing)} test queries have no intrinsics ({', '.join(missing[:5])}); "
                          "list each with its camera in the dataset's query list (Aachen: queries/*_with_intrinsics.txt)")
     results = localize_queries(views, pairs, features_path, matches_path, db_features_path, index,
-                               {v.name: v.pose for v in dataset.references}, options["ransac_max_error"],
-                               options["min_inliers"], options["fallback"])
+                               {v.name: v.pose for v in dataset.references}, ransac_max_error=options["ransac_max_error"],
+                               min_inliers=options["min_inliers"], fallback=options["fallback"])
     poses = {dataset.submission_name(r.name): r.pose for r in results if r.pose is not None}
     write_poses(poses, poses_path)
     write_localization_log(results, log_path, attrs)

@@ -32,10 +32,11 @@ def visible_fraction(view: View, points: np.ndarray) -> float:
 
 def pairs_from_poses(
     views: list[View],
+    *,
     num_pairs: int,
-    depth_range: tuple[float, float] = (2.0, 40.0),
-    min_overlap: float = 0.1,
-    num_candidates: int = 50,
+    depth_range: tuple[float, float],
+    min_overlap: float,
+    num_candidates: int,
 ) -> list[tuple[str, str]]:
     """For each view, among its `num_candidates` nearest others (by camera centre), the
     `num_pairs` whose frusta overlap it most, if by at least `min_overlap` (the share of

@@ -139,3 +139,31 @@ def inlier_panel(title: str, query: str, inliers: tuple[np.ndarray, np.ndarray],
     where = {int(p): i for i, p in enumerate(ids) if p >= 0}
     ref_xy = db_keypoints(best)[[where[int(p)] for p in pids[best_mask]]]
     return dict(title=title, reference=best, query_xy=query_keypoints[kp[best_mask]], reference_xy=ref_xy)
+
+
+def qualitative_matches(dataset, condition: str, test_names: list[str], shown: str, *, before: Path, after: Path,
+                        features_before: Path, features_after: Path, db: Path, model: Path, output: Path) -> Path:
+    """Inlier matches of the test query whose inlier gain is the median, with the
+    reference image that observes most of its inliers: the starting network (localization
+    log `before`, query features `features_before`) above the `shown` method's."""
+    import pycolmap
+
+    from .io.h5 import open_h5
+    from .io.images import read_image
+    from .localization import MapIndex
+
+    inliers_before, inliers_after = read_inliers(before), read_inliers(after)
+    query = representative_query(inliers_before, inliers_after, test_names)
+    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model)))
+    with open_h5(db) as fdb, open_h5(features_before) as fb, open_h5(features_after) as fa:
+        def db_keypoints(n):
+            return fdb[n]["keypoints"][()]
+
+        panels = [
+            inlier_panel(f"pretrained, {condition} query {query}", query, inliers_before[query], fb[query]["keypoints"][()],
+                         index.point_ids, db_keypoints),
+            inlier_panel(f"{shown}, median-gain {condition} query", query, inliers_after[query], fa[query]["keypoints"][()],
+                         index.point_ids, db_keypoints),
+        ]
+    images = {x["reference"]: read_image(dataset.image_root / x["reference"]) for x in panels}
+    return inlier_matches(read_image(dataset.image_root / query), images, panels, output)

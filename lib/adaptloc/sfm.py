@@ -94,10 +94,11 @@ def triangulate_model(
     matches_path: Path,
     pairs: list[tuple[str, str]],
     output: Path,
-    max_epipolar_error: float = 4.0,
-    min_points: int = 1000,
-    min_tri_angle: float = 1.5,
-    max_reproj_error: float = 4.0,
+    *,
+    max_epipolar_error: float,
+    min_points: int,
+    min_tri_angle: float,
+    max_reproj_error: float,
 ) -> Path:
     """Triangulate a COLMAP model of `views` (poses kept fixed) into `output/`; points
     under `min_tri_angle` degrees or above `max_reproj_error` pixels are filtered.
@@ -123,7 +124,7 @@ def triangulate_model(
         options = pycolmap.IncrementalPipelineOptions()
         options.num_threads = 1
         # Points seen under small angles or reprojecting badly are filtered after
-        # triangulation (COLMAP's defaults: 1.5°, 4 px).
+        # triangulation (COLMAP's defaults: 1.5°, 4 px; the pipeline's: sfm in the schema).
         options.mapper.filter_min_tri_angle = options.triangulation.min_angle = min_tri_angle
         options.mapper.filter_max_reproj_error = max_reproj_error
         options.triangulation.merge_max_reproj_error = options.triangulation.complete_max_reproj_error = max_reproj_error

@@ -18,7 +18,7 @@ from __future__ import annotations
 import csv
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -37,41 +37,64 @@ from .matching import mutual_nearest_neighbours
 
 
 SCORE_WEIGHTS = ("paper", "detached", "reference", "uniform")
+# Training options that are no TrainingOptions field: they choose the training data
+# (`shots`) or the loss weights (`weighting`), and are used by the adaptation stage.
+DATA_KEYS = ("shots", "shots_seed", "weighting")
 SELECT_BY = ("matches", "loss")
 
 
 @dataclass
-class TrainingOptions:
-    """The pipeline fills every field from the validated config (whose schema holds the
-    defaults and their reasons); the values here serve direct library use and tests."""
+class LossOptions:
+    """What the losses of a batch depend on: every field from the validated config (its
+    schema, `training`, holds the defaults and their reasons)."""
 
-    lr: float = 1e-4
-    steps: int = 300
-    seed: int = 0
-    batch_size: int = 10
-    val_every: int = 50
-    max_correspondences: int = 512  # per pair and step, sampled at random
-    safe_radius: float = 32.0  # pixels: hardest negatives lie outside it
-    margin: float = 1.0
-    negatives: str = "both"  # both (D2-Net's min over both images) | target (the paper's text)
-    score_weights: str = "paper"  # see SCORE_WEIGHTS and `triplet_weights`
-    softmatch_temperature: float = 0.02
-    max_detections: int | None = None  # SoftMatch's detected target features; None: max_keypoints
-    max_keypoints: int = 4096  # the backbone's test-time number of keypoints
-    min_word_samples: int = 8  # visual words with fewer correspondences are skipped
-    select_by: str = "matches"  # matches | loss
-    patience: int = 0  # validations without improvement before stopping; 0: run every step
-    match_threshold: float = 3.0  # pixels: a match this close to the true position is correct
+    seed: int
+    batch_size: int
+    max_correspondences: int  # per pair and step, sampled at random
+    safe_radius: float  # pixels: hardest negatives lie outside it
+    margin: float
+    negatives: str  # both (D2-Net's min over both images) | target (the paper's text)
+    score_weights: str  # see SCORE_WEIGHTS and `triplet_weights`
+    softmatch_temperature: float
+    max_detections: int | None  # SoftMatch's detected target features; None: max_keypoints
+    max_keypoints: int  # the backbone's test-time number of keypoints
+    min_word_samples: int  # visual words with fewer correspondences are skipped
 
     def __post_init__(self):
         if self.score_weights not in SCORE_WEIGHTS:
             raise ValueError(f"score_weights must be one of {SCORE_WEIGHTS}, got {self.score_weights!r}")
-        if self.select_by not in SELECT_BY:
-            raise ValueError(f"select_by must be one of {SELECT_BY}, got {self.select_by!r}")
+
+    @classmethod
+    def from_options(cls, options: dict, max_keypoints: int):
+        """From a method's resolved training options (adaptloc.methods) and its backbone's
+        keypoint budget. The keys that choose the data or the weights (`DATA_KEYS`) are
+        used by the adaptation stage; any other unknown key is an error, not dropped."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(options) - known - set(DATA_KEYS))
+        if unknown:
+            raise ValueError(f"unknown training options {unknown}; expected some of {sorted(known)}")
+        return cls(**{k: v for k, v in options.items() if k in known and k != "max_keypoints"}, max_keypoints=max_keypoints)
 
     @property
     def detections(self) -> int:
         return self.max_detections or self.max_keypoints
+
+
+@dataclass
+class TrainingOptions(LossOptions):
+    """The losses' options and how to optimise and select the network."""
+
+    lr: float
+    steps: int
+    val_every: int
+    patience: int  # validations without improvement before stopping; 0: run every step
+    select_by: str  # matches | loss
+    match_threshold: float  # pixels: a match this close to the true position is correct
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.select_by not in SELECT_BY:
+            raise ValueError(f"select_by must be one of {SELECT_BY}, got {self.select_by!r}")
 
 
 class TrainingError(RuntimeError):
@@ -143,7 +166,7 @@ def triplet_weights(src_scores: torch.Tensor, tgt_scores: torch.Tensor, rule: st
     raise ValueError(f"score_weights must be one of {SCORE_WEIGHTS}, got {rule!r}")
 
 
-def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts: TrainingOptions,
+def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts: LossOptions,
                  names: set[str], generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
     """Each requested loss on one batch of pairs. Correspondences are subsampled to
     `max_correspondences` per pair (at random with `generator`, else the first ones)."""
@@ -205,7 +228,7 @@ class LossStatistics:
     grad_norm: float  # mean ‖∇θ L‖ over the batches, θ the trainable part
 
 
-def loss_statistics(backbone: Backbone, pairs: list[Pair], cache: TargetCache, opts: TrainingOptions) -> dict[str, LossStatistics]:
+def loss_statistics(backbone: Backbone, pairs: list[Pair], cache: TargetCache, opts: LossOptions) -> dict[str, LossStatistics]:
     """Every loss over the training batches under the current (starting) network, on the
     seeded random subsets training draws: the inputs of both weightings (`resolve_weights`)."""
     values = {name: [] for name in LOSSES}

@@ -26,7 +26,7 @@ def sample_descriptors(features_path: Path, num_images: int, per_image: int, see
 
 
 def build_vocabulary(
-    features_path: Path, output: Path, num_words: int = 64, num_images: int = 1000, per_image: int = 3000, seed: int = 0, attrs: dict | None = None
+    features_path: Path, output: Path, *, num_words: int, num_images: int, per_image: int, seed: int, attrs: dict | None = None
 ) -> Path:
     """Fit MiniBatchKMeans and write `centres` (K×D), `sizes` (K, training samples per word)
     and `inertia` to `output`."""

@@ -13,7 +13,7 @@ rule loss_statistics:
         dataset=dataset_params,
         backbone=lambda w: DATASETS[w.dataset]["backbone"],
         backbone_options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
-        training=statistics_options,
+        options=lambda w: STATISTICS[w.dataset][w.statistics],
         device=config["device"],
     log:
         "results/{dataset}/logs/loss_statistics-{statistics}-{condition}.log",
@@ -38,8 +38,7 @@ rule adapt:
         dataset=dataset_params,
         backbone=lambda w: DATASETS[w.dataset]["backbone"],
         backbone_options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
-        weights=lambda w: METHODS[w.trained]["losses"],
-        training=training_options,
+        method=lambda w: SPECS[w.dataset][w.trained].param(),
         device=config["device"],
     log:
         "results/{dataset}/logs/adapt-{trained}-{condition}.log",

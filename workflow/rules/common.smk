@@ -12,12 +12,10 @@ DEMO_DATASETS = SYNTHETIC_DATASETS[:1]
 # The methods of the main table, then those the sweeps add (their own targets, not `all`).
 MAIN_METHODS = normalize_methods(config["methods"])
 METHODS = MAIN_METHODS | sweep_methods(MAIN_METHODS, config["sweeps"])
-# Per dataset: method with 'auto' weights -> the name its loss statistics are stored under.
-AUTO_METHODS = {m: c for m, c in METHODS.items() if "auto" in c["losses"].values()}
-STATISTICS = {
-    d: method_options.statistics_groups(config["training"], c["backbone"], AUTO_METHODS, c["split"]["seed"])
-    for d, c in DATASETS.items()
-}
+# Per dataset: every trained method resolved (adaptloc.methods.MethodSpec), and the loss
+# statistics its 'auto' weights read: file name -> the options they are measured with.
+SPECS = {d: method_options.method_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
+STATISTICS = {d: method_options.statistics_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
 
 
 wildcard_constraints:
@@ -28,7 +26,7 @@ wildcard_constraints:
     trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
     sweep="|".join(SWEEPS),
     shots=r"\d+",
-    statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups.values()})) or "no-statistics",
+    statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups})) or "no-statistics",
 
 
 def dataset_params(wildcards):
@@ -49,22 +47,6 @@ def dataset_files(wildcards):
     return [root / "images_upright", root / "queries", root / "3D-models"]
 
 
-def training_options(w):
-    """The trained method's options (library: adaptloc.methods)."""
-    d = DATASETS[w.dataset]
-    return method_options.training_options(config["training"], d["backbone"], METHODS[w.trained], d["split"]["seed"])
-
-
-def statistics_method(w):
-    """A method whose statistics are stored under the name `w.statistics`."""
-    return next(m for m, g in STATISTICS[w.dataset].items() if g == w.statistics)
-
-
-def statistics_options(w):
-    d = DATASETS[w.dataset]
-    return method_options.statistics_options(config["training"], d["backbone"], METHODS[statistics_method(w)], d["split"]["seed"])
-
-
 def training_inputs(w, method):
     """What training reads: the dataset, the correspondences, the fixed reference
     features, and the split where a number of shots picks the training images."""
@@ -74,19 +56,20 @@ def training_inputs(w, method):
         correspondences=f"results/{w.dataset}/correspondences/{w.condition}.h5",
         features=f"results/{w.dataset}/features/{backbone}-db.h5",
     )
-    if "shots" in METHODS[method]:
+    if SPECS[w.dataset][method].shots:
         inputs["split"] = f"results/{w.dataset}/splits.csv"
     return inputs
 
 
 def statistics_inputs(w):
-    return training_inputs(w, statistics_method(w))
+    """What the loss statistics read: the training inputs of the method they are named after."""
+    return training_inputs(w, w.statistics)
 
 
 def adaptation_inputs(w):
     inputs = training_inputs(w, w.trained)
-    if w.trained in AUTO_METHODS:
-        inputs["statistics"] = f"results/{w.dataset}/adaptation/loss_statistics/{STATISTICS[w.dataset][w.trained]}/{w.condition}.csv"
+    if statistics := SPECS[w.dataset][w.trained].statistics:
+        inputs["statistics"] = f"results/{w.dataset}/adaptation/loss_statistics/{statistics}/{w.condition}.csv"
     return inputs
 
 

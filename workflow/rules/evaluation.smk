@@ -12,7 +12,7 @@ rule evaluate:
     params:
         dataset=dataset_params,
         thresholds=config["evaluation"]["thresholds"],
-        queries=["test"],
+        splits=["test"],
     log:
         "results/{dataset}/logs/evaluate-{method}.log",
     threads: 1
@@ -34,7 +34,7 @@ use rule evaluate as evaluate_validation with:
     params:
         dataset=dataset_params,
         thresholds=config["evaluation"]["thresholds"],
-        queries=["val"],
+        splits=["val"],
     log:
         "results/{dataset}/logs/evaluate-validation-{method}.log",
 

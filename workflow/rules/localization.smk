@@ -14,7 +14,7 @@ rule adapted_query_features:
         backbone=lambda w: DATASETS[w.dataset]["backbone"],
         options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
         device=config["device"],
-        queries=["test"],
+        splits=["test"],
     log:
         "results/{dataset}/logs/features-{trained}-queries.log",
     threads: 2
@@ -38,6 +38,7 @@ rule query_matches:
         min_similarity=config["matching"]["min_similarity"],
         device=config["device"],
         splits=["test"],
+        method=lambda w: w.method,
     log:
         "results/{dataset}/logs/matches-{method}-queries.log",
     threads: 2
@@ -63,7 +64,7 @@ rule localize:
     params:
         dataset=dataset_params,
         options=config["localization"],
-        queries=["test"],
+        splits=["test"],
     log:
         "results/{dataset}/logs/localize-{method}.log",
     threads: 1
@@ -85,7 +86,7 @@ use rule adapted_query_features as adapted_validation_features with:
         backbone=lambda w: DATASETS[w.dataset]["backbone"],
         options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
         device=config["device"],
-        queries=["val"],
+        splits=["val"],
     log:
         "results/{dataset}/logs/features-{trained}-validation.log",
 
@@ -103,6 +104,7 @@ use rule query_matches as validation_matches with:
         min_similarity=config["matching"]["min_similarity"],
         device=config["device"],
         splits=["val"],
+        method=lambda w: w.method,
     log:
         "results/{dataset}/logs/matches-{method}-validation.log",
 
@@ -122,6 +124,6 @@ use rule localize as localize_validation with:
     params:
         dataset=dataset_params,
         options=config["localization"],
-        queries=["val"],
+        splits=["val"],
     log:
         "results/{dataset}/logs/localize-validation-{method}.log",

@@ -97,6 +97,7 @@ rule registration_learned_matches:
         min_similarity=config["matching"]["min_similarity"],
         device=config["device"],
         splits=["train", "val"],
+        method="pretrained",
     log:
         "results/{dataset}/logs/matches-pretrained-registration.log",
     threads: 2

@@ -26,7 +26,6 @@ rule reference_matches:
     output:
         "results/{dataset}/matches/{backbone}-db.h5",
     params:
-        method=lambda w: "sift" if w.backbone == "sift" else "mnn",
         min_similarity=config["matching"]["min_similarity"],
         device=config["device"],
     log:

@@ -3,7 +3,7 @@
 
 rule vocabulary:
     input:
-        "results/{dataset}/features/{backbone}-db.h5",
+        features="results/{dataset}/features/{backbone}-db.h5",
     output:
         "results/{dataset}/vocabulary/{backbone}.h5",
     params:

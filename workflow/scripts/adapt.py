@@ -1,12 +1,9 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-import torch
-
-from adaptloc.adaptation import adapt
+# Snakemake -> adaptloc.stages.adapt; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
+from adaptloc.stages import adapt
 
-torch.set_num_threads(snakemake.threads)
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    p = snakemake.params
-    adapt(p.dataset, p.backbone, p.backbone_options, p.weights, p.training, p.device,
-          snakemake.input.correspondences, snakemake.input.features, snakemake.input.get("statistics"),
-          snakemake.output.model, snakemake.output.log, snakemake.input.get("split"))
+    adapt(dataset=p.dataset, backbone=p.backbone, backbone_options=p.backbone_options, method=p.method, device=p.device,
+          correspondences=i.correspondences, features=i.features, statistics=i.get("statistics"), split=i.get("split"),
+          threads=snakemake.threads, model=o.model, log=o.log)

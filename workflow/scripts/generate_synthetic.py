@@ -1,11 +1,7 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-from pathlib import Path
-
-from adaptloc.datasets.synthetic import generate
+# Snakemake -> adaptloc.stages.generate_dataset; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
+from adaptloc.stages import generate_dataset
 
-with log_to_file(snakemake.log[0] if snakemake.log else None):
-    options = dict(snakemake.params.options or {})
-    if options.get("workers") is None:  # render with the rule's threads; the output does not depend on it
-        options["workers"] = snakemake.threads
-    generate(Path(snakemake.output[0]), options)
+p, i, o = snakemake.params, snakemake.input, snakemake.output
+with log_to_file(snakemake.log[0]):
+    generate_dataset(options=p.options, threads=snakemake.threads, output=o[0])

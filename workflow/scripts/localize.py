@@ -1,18 +1,8 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-
-from adaptloc.datasets import load_dataset
-from adaptloc.io.pairs import read_pairs
-from adaptloc.localization import run_localization
+# Snakemake -> adaptloc.stages.localize; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.pairs import pairs_by_query
-from adaptloc.splits import read_split
+from adaptloc.stages import localize
 
-options = snakemake.params.options
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    split = read_split(snakemake.input.split)
-    run_localization(dataset, split[split.split.isin(snakemake.params.queries)].name.tolist(),
-                     pairs_by_query(read_pairs(snakemake.input.pairs), options["num_pairs"]),
-                     snakemake.input.features, snakemake.input.matches, snakemake.input.db, snakemake.input.model,
-                     options, snakemake.output.poses, snakemake.output.log,
-                     attrs=dict(dataset=dataset.name, method=snakemake.wildcards.method, options=options))
+    localize(dataset=p.dataset, method=snakemake.wildcards.method, split=i.split, splits=p.splits, features=i.features,
+             matches=i.matches, pairs=i.pairs, db=i.db, model=i.model, options=p.options, poses=o.poses, log=o.log)

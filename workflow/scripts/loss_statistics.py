@@ -1,11 +1,9 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-import torch
-
-from adaptloc.adaptation import statistics_stage
+# Snakemake -> adaptloc.stages.loss_statistics; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
+from adaptloc.stages import loss_statistics
 
-torch.set_num_threads(snakemake.threads)
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    p = snakemake.params
-    statistics_stage(p.dataset, p.backbone, p.backbone_options, p.training, p.device,
-                     snakemake.input.correspondences, snakemake.input.features, snakemake.output[0], snakemake.input.get("split"))
+    loss_statistics(dataset=p.dataset, backbone=p.backbone, backbone_options=p.backbone_options, options=p.options,
+                    device=p.device, correspondences=i.correspondences, features=i.features, split=i.get("split"),
+                    threads=snakemake.threads, output=o[0])

@@ -1,16 +1,8 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-import torch
-
-from adaptloc.backbones import build_extractor
-from adaptloc.datasets import load_dataset
-from adaptloc.features import extract_features
+# Snakemake -> adaptloc.stages.query_features; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.splits import read_split
+from adaptloc.stages import query_features
 
-torch.set_num_threads(snakemake.threads)
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    names = read_split(snakemake.input.split).name.tolist()
-    extractor = build_extractor(snakemake.params.backbone, snakemake.params.options, snakemake.params.device)
-    extract_features(extractor, dataset.image_root, names, snakemake.output[0],
-                     attrs=dict(dataset=dataset.name, images="queries", method="pretrained", options=dict(snakemake.params.options)))
+    query_features(dataset=p.dataset, split=i.split, backbone=p.backbone, options=p.options, device=p.device,
+                   threads=snakemake.threads, output=o[0])

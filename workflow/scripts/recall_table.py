@@ -1,5 +1,7 @@
-from adaptloc.evaluation import aggregate, write_csv
+# Snakemake -> adaptloc.stages.recall_table; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
+from adaptloc.stages import recall_table
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    write_csv(aggregate(snakemake.input), snakemake.output[0])
+    recall_table(inputs=list(i), output=o[0])

@@ -1,19 +1,8 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-import torch
-
-from adaptloc.backbones import build_extractor
-from adaptloc.datasets import load_dataset
-from adaptloc.features import extract_features
+# Snakemake -> adaptloc.stages.reference_features; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
+from adaptloc.stages import reference_features
 
-torch.set_num_threads(snakemake.threads)
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    extractor = build_extractor(snakemake.wildcards.backbone, snakemake.params.options, snakemake.params.device, snakemake.threads)
-    extract_features(
-        extractor,
-        dataset.image_root,
-        [v.name for v in dataset.references],
-        snakemake.output[0],
-        attrs=dict(dataset=dataset.name, images="references", options=dict(snakemake.params.options)),
-    )
+    reference_features(dataset=p.dataset, backbone=snakemake.wildcards.backbone, options=p.options, device=p.device,
+                       threads=snakemake.threads, output=o[0])

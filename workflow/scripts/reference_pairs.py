@@ -1,11 +1,7 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-
-from adaptloc.datasets import load_dataset
-from adaptloc.io.pairs import write_pairs
+# Snakemake -> adaptloc.stages.reference_pairs; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.pairs import pairs_from_poses
+from adaptloc.stages import reference_pairs
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    pairs = pairs_from_poses(dataset.references, **snakemake.params.options)
-    write_pairs(pairs, snakemake.output[0])
+    reference_pairs(dataset=p.dataset, options=p.options, output=o[0])

@@ -1,30 +1,10 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-
-from adaptloc.datasets import load_dataset
-from adaptloc.io.pairs import read_pairs
+# Snakemake -> adaptloc.stages.registration; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.pairs import pairs_by_query
-from adaptloc.registration import LearnedCheck, register_images, write_registrations
-from adaptloc.splits import read_split
+from adaptloc.stages import registration
 
-options = snakemake.params.options
-condition = snakemake.wildcards.condition
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    split = read_split(snakemake.input.split)
-    split = split[(split.condition == condition) & (split.split != "test")]
-    views = [dataset.view(n) for n in split.name]
-    register = register_images(
-        views,
-        dict(zip(split.name, split.split)),
-        pairs_by_query(read_pairs(snakemake.input.pairs), options["num_pairs"]),
-        snakemake.input.features,
-        snakemake.input.matches,
-        snakemake.input.model,
-        min_inliers=options["min_inliers"],
-        refine_with_gt=options["refine_with_gt"],
-        ransac_max_error=options["ransac_max_error"],
-        learned=LearnedCheck(snakemake.input.learned_features, snakemake.input.learned_matches, snakemake.input.learned_model,
-                             snakemake.params.learned_pairs) if options["verify"] else None,
-    )
-    write_registrations(register, snakemake.output[0], attrs=dict(dataset=dataset.name, condition=condition, options=options))
+    registration(dataset=p.dataset, condition=snakemake.wildcards.condition, split=i.split, features=i.features,
+                 matches=i.matches, pairs=i.pairs, model=i.model, learned_features=i.learned_features,
+                 learned_matches=i.learned_matches, learned_model=i.learned_model, learned_pairs=p.learned_pairs,
+                 options=p.options, output=o[0])

@@ -1,11 +1,7 @@
-import numpy  # noqa: F401
-import pandas as pd
-
+# Snakemake -> adaptloc.stages.report_recall; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.report import recall_bars, recall_markdown
+from adaptloc.stages import report_recall
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    recall = pd.read_csv(snakemake.input[0])
-    with open(snakemake.output.table, "w") as f:
-        f.write(recall_markdown(recall))
-    recall_bars(recall, snakemake.output.bars)
+    report_recall(recall=i[0], table=o.table, bars=o.bars)

@@ -1,18 +1,7 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-
-from adaptloc.datasets import load_dataset
-from adaptloc.io.pairs import read_pairs
+# Snakemake -> adaptloc.stages.reference_model; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.sfm import triangulate_model
+from adaptloc.stages import reference_model
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    triangulate_model(
-        dataset.references,
-        dataset.image_root,
-        snakemake.input.features,
-        snakemake.input.matches,
-        read_pairs(snakemake.input.pairs),
-        snakemake.output[0],
-        **snakemake.params.options,
-    )
+    reference_model(dataset=p.dataset, features=i.features, matches=i.matches, pairs=i.pairs, options=p.options, output=o[0])

@@ -1,10 +1,7 @@
-import numpy  # noqa: F401  (before anything that may import pycolmap)
-
-from adaptloc.datasets import load_dataset
+# Snakemake -> adaptloc.stages.split; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.splits import make_split, write_split
+from adaptloc.stages import split
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    dataset = load_dataset(**snakemake.params.dataset)
-    split = make_split(dataset, **snakemake.params.split)
-    write_split(split, snakemake.output[0])
+    split(dataset=p.dataset, options=p.split, output=o[0])

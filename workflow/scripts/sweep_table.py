@@ -1,9 +1,7 @@
-from adaptloc.evaluation import write_csv
+# Snakemake -> adaptloc.stages.sweep_table; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.sweeps import SWEEP_KEYS, sweep_markdown, sweep_table
+from adaptloc.stages import sweep_table
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    table = sweep_table(list(zip(snakemake.input, snakemake.params.columns)))
-    write_csv(table, snakemake.output.table)
-    with open(snakemake.output.markdown, "w") as f:
-        f.write(sweep_markdown(table, SWEEP_KEYS[snakemake.wildcards.sweep]))
+    sweep_table(inputs=list(i), columns=p.columns, sweep=snakemake.wildcards.sweep, table=o.table, markdown=o.markdown)

@@ -1,8 +1,7 @@
-import numpy  # noqa: F401  (before pycolmap: docs/design.md, "Dependencies")
-
+# Snakemake -> adaptloc.stages.vocabulary; the rule names the files (workflow/rules/).
 from adaptloc.logs import log_to_file
-from adaptloc.vocabulary import build_vocabulary
+from adaptloc.stages import vocabulary
 
+p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    build_vocabulary(snakemake.input[0], snakemake.output[0], **snakemake.params.options,
-                     attrs=dict(backbone=snakemake.wildcards.backbone))
+    vocabulary(features=i.features, backbone=snakemake.wildcards.backbone, options=p.options, output=o[0])

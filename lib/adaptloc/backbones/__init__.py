@@ -11,13 +11,14 @@ LEARNED_BACKBONES = ("xfeat", "d2net")
 
 
 def build_backbone(name: str, options: dict, device: str = "auto") -> Backbone:
-    """A learned backbone from its config.yaml options (`backbones.{name}`)."""
+    """A learned backbone from its resolved options (`backbones.{name}`, the schema's
+    defaults filled in: every key is required here)."""
     if name == "xfeat":
         from .xfeat import XFeatBackbone
 
         return XFeatBackbone(
-            trainable=options.get("trainable", "block_fusion"),
-            detection_threshold=options.get("detection_threshold", 0.05),
+            trainable=options["trainable"],
+            detection_threshold=options["detection_threshold"],
             device=device,
         )
     if name == "d2net":
@@ -25,10 +26,10 @@ def build_backbone(name: str, options: dict, device: str = "auto") -> Backbone:
 
         return D2Net(
             weights=options["weights"],
-            multiscale=options.get("multiscale", False),
-            max_edge=options.get("max_edge", 1600),
-            max_sum_edges=options.get("max_sum_edges", 2800),
-            allow_pickle=options["allow_pickle"],  # no fallback here: its default is the schema's
+            multiscale=options["multiscale"],
+            max_edge=options["max_edge"],
+            max_sum_edges=options["max_sum_edges"],
+            allow_pickle=options["allow_pickle"],
             device=device,
         )
     raise ValueError(f"unknown learned backbone {name!r}; expected one of {LEARNED_BACKBONES}")
@@ -39,9 +40,9 @@ def build_extractor(name: str, options: dict, device: str = "auto", num_threads:
     if name == "sift":
         from .sift import SiftExtractor
 
-        return SiftExtractor(max_keypoints=options.get("max_keypoints", 8192),
-                             peak_threshold=options.get("peak_threshold", 0.02 / 3), num_threads=num_threads)
-    return LearnedExtractor(build_backbone(name, options, device), options.get("max_keypoints", 4096))
+        return SiftExtractor(max_keypoints=options["max_keypoints"],
+                             peak_threshold=options["peak_threshold"], num_threads=num_threads)
+    return LearnedExtractor(build_backbone(name, options, device), options["max_keypoints"])
 
 
 @dataclass

@@ -1,0 +1,335 @@
+"""One entry per pipeline stage, all of one shape (as hloc's `main`): keyword-only options
+and paths in, the stage's outputs written, the main output's path returned. Each is a short
+composition of the library's modules; the rule of the same name in workflow/rules/ names
+its files and workflow/scripts/{stage}.py calls it. Every option comes resolved from the
+validated config (workflow/schemas/config.schema.yaml holds the defaults), so nothing here
+has a default of its own.
+
+`dataset` is the adapter's arguments (name, type, root, target_conditions); `splits` are
+roles of the few-shot split (train, val, test) a stage works on.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy  # noqa: F401  (before anything imports pycolmap: docs/design.md, "Dependencies")
+
+from . import logger
+from .datasets import Dataset, load_dataset
+from .io.pairs import read_pairs, write_pairs
+from .splits import evaluation_queries, read_split
+
+
+def _torch_threads(threads: int) -> None:
+    """The rule's thread count for torch (one for training: bitwise reproducible)."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+def _names_in(split_path: Path, splits: list[str], condition: str | None = None) -> list[str]:
+    """Image names of the split's rows in the roles `splits` (and of `condition`), in file order."""
+    split = read_split(split_path)
+    rows = split[split.split.isin(splits)]
+    if condition is not None:
+        rows = rows[rows.condition == condition]
+    return rows.name.tolist()
+
+
+# Dataset side ------------------------------------------------------------------------------
+
+def generate_dataset(*, options: dict, threads: int, output: Path) -> Path:
+    """Render a synthetic dataset into `output` (with `threads` render processes unless
+    the options fix their number; the images do not depend on it)."""
+    from .datasets.synthetic import generate
+
+    options = dict(options or {})
+    if options.get("workers") is None:
+        options["workers"] = threads
+    return generate(Path(output), options)
+
+
+def split(*, dataset: dict, options: dict, output: Path) -> Path:
+    """The few-shot train / val / test roles of every query (splits.csv)."""
+    from .splits import make_split, write_split
+
+    return write_split(make_split(load_dataset(**dataset), **options), output)
+
+
+# Reference side ----------------------------------------------------------------------------
+
+def reference_features(*, dataset: dict, backbone: str, options: dict, device: str, threads: int, output: Path) -> Path:
+    """Features of every reference image (learned backbone or SIFT)."""
+    _torch_threads(threads)
+    from .backbones import build_extractor
+    from .features import extract_features
+
+    ds = load_dataset(**dataset)
+    extractor = build_extractor(backbone, options, device, threads)
+    return extract_features(extractor, ds.image_root, [v.name for v in ds.references], output,
+                            attrs=dict(dataset=ds.name, images="references", options=dict(options)))
+
+
+def reference_pairs(*, dataset: dict, options: dict, output: Path) -> Path:
+    """Covisible reference pairs from the known poses."""
+    from .pairs import pairs_from_poses
+
+    return write_pairs(pairs_from_poses(load_dataset(**dataset).references, **options), output)
+
+
+def reference_matches(*, features: Path, pairs: Path, backbone: str, min_similarity: float, device: str, threads: int,
+                      output: Path) -> Path:
+    """Matches of the reference pairs: SIFT's ratio test for SIFT, mutual nearest neighbours otherwise."""
+    _torch_threads(threads)
+    from .backbones import resolve_device
+    from .matching import match_features
+
+    return match_features(features, read_pairs(pairs), output, method="sift" if backbone == "sift" else "mnn",
+                          min_similarity=min_similarity, device=resolve_device(device),
+                          attrs=dict(backbone=backbone, pairs=str(pairs)))
+
+
+def reference_model(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, output: Path) -> Path:
+    """The fixed-pose 3D model triangulated from the reference matches (a COLMAP folder)."""
+    from .sfm import triangulate_model
+
+    ds = load_dataset(**dataset)
+    return triangulate_model(ds.references, ds.image_root, features, matches, read_pairs(pairs), output, **options)
+
+
+def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) -> Path:
+    """Coarse visual words of the reference descriptors (VW-CORAL, CD-SOS, retrieval)."""
+    from .vocabulary import build_vocabulary
+
+    return build_vocabulary(features, output, **options, attrs=dict(backbone=backbone))
+
+
+# Query side shared by every method ----------------------------------------------------------
+
+def query_features(*, dataset: dict, split: Path, backbone: str, options: dict, device: str, threads: int, output: Path) -> Path:
+    """The starting network's features of every query (train, val and test)."""
+    _torch_threads(threads)
+    from .backbones import build_extractor
+    from .features import extract_features
+
+    ds = load_dataset(**dataset)
+    extractor = build_extractor(backbone, options, device)
+    return extract_features(extractor, ds.image_root, read_split(split).name.tolist(), output,
+                            attrs=dict(dataset=ds.name, images="queries", method="pretrained", options=dict(options)))
+
+
+def retrieval_pairs(*, dataset: dict, split: Path, queries: Path, db: Path, vocabulary: Path, options: dict, output: Path) -> Path:
+    """Each query's reference images: from the user's pairs file if one is given, else the
+    top `num_pairs` by VLAD over the visual words."""
+    from .retrieval import global_descriptors, retrieve
+    from .vocabulary import read_vocabulary
+
+    ds = load_dataset(**dataset)
+    query_names = read_split(split).name.tolist()
+    db_names = [v.name for v in ds.references]
+    if options["pairs_file"]:
+        pairs = read_pairs(options["pairs_file"], known=set(query_names) | set(db_names))
+    else:
+        centres = read_vocabulary(vocabulary)
+        pairs = retrieve(global_descriptors([queries], query_names, centres), global_descriptors([db], db_names, centres),
+                         query_names, db_names, options["num_pairs"])
+    return write_pairs(pairs, output)
+
+
+def query_matches(*, queries: Path, db: Path, pairs: Path, split: Path, splits: list[str], num_pairs: int,
+                  min_similarity: float, device: str, method: str, threads: int, output: Path) -> Path:
+    """Mutual-nearest-neighbour matches of the queries in the roles `splits` to their top
+    `num_pairs` retrieved reference images."""
+    _torch_threads(threads)
+    from .backbones import resolve_device
+    from .matching import match_features
+    from .pairs import top_pairs
+
+    chosen = top_pairs(read_pairs(pairs), set(_names_in(split, splits)), num_pairs)
+    return match_features(queries, chosen, output, method="mnn", min_similarity=min_similarity, device=resolve_device(device),
+                          features_path1=db, attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs))
+
+
+# Registration of the few-shot images ---------------------------------------------------------
+
+def registration_features(*, dataset: dict, split: Path, options: dict, threads: int, output: Path) -> Path:
+    """SIFT features of the few-shot train and val images."""
+    from .backbones import build_extractor
+    from .features import extract_features
+
+    ds = load_dataset(**dataset)
+    extractor = build_extractor("sift", options, num_threads=threads)
+    return extract_features(extractor, ds.image_root, _names_in(split, ["train", "val"]), output,
+                            attrs=dict(dataset=ds.name, images="registration (train, val)", options=dict(options)))
+
+
+def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int, threads: int, output: Path) -> Path:
+    """SIFT matches of the few-shot images to their retrieved reference images."""
+    _torch_threads(threads)
+    from .io.h5 import list_groups, open_h5
+    from .matching import match_features
+    from .pairs import top_pairs
+
+    with open_h5(queries) as f:
+        names = set(list_groups(f))
+    return match_features(queries, top_pairs(read_pairs(pairs), names, num_pairs), output, method="sift",
+                          features_path1=db, attrs=dict(pairs=str(pairs), num_pairs=num_pairs))
+
+
+def registration(*, dataset: dict, condition: str, split: Path, features: Path, matches: Path, pairs: Path, model: Path,
+                 learned_features: Path, learned_matches: Path, learned_model: Path, learned_pairs: int, options: dict,
+                 output: Path) -> Path:
+    """Each few-shot image of `condition` localized against the SIFT model, kept if it has
+    `min_inliers` inliers (and, with `verify`, the learned features support its pose)."""
+    from .pairs import pairs_by_query
+    from .registration import LearnedCheck, register_images, write_registrations
+
+    ds = load_dataset(**dataset)
+    table = read_split(split)
+    table = table[(table.condition == condition) & (table.split != "test")]
+    results = register_images(
+        [ds.view(n) for n in table.name], dict(zip(table.name, table.split)),
+        pairs_by_query(read_pairs(pairs), options["num_pairs"]), features, matches, model,
+        min_inliers=options["min_inliers"], refine_with_gt=options["refine_with_gt"],
+        ransac_max_error=options["ransac_max_error"],
+        learned=LearnedCheck(learned_features, learned_matches, learned_model, learned_pairs) if options["verify"] else None,
+    )
+    return write_registrations(results, output, attrs=dict(dataset=ds.name, condition=condition, options=options))
+
+
+def correspondences(*, dataset: dict, condition: str, registration: Path, model: Path, features: Path, vocabulary: Path,
+                    options: dict, min_train_images: int, output: Path) -> Path:
+    """Training correspondences of the kept images: reference keypoints of map points
+    projected into each image with its registered pose, with their visual words."""
+    from .correspondences import build_correspondences, write_correspondences
+    from .registration import check_enough_kept, read_registrations
+    from .vocabulary import read_vocabulary
+
+    ds = load_dataset(**dataset)
+    registrations = read_registrations(registration)
+    check_enough_kept(registrations, min_train_images, registration)
+    targets = [(r.name, r.split, ds.view(r.name).camera, r.training_pose) for r in registrations if r.kept]
+    pairs = build_correspondences(targets, model, {v.name: v.pose for v in ds.references}, features,
+                                  read_vocabulary(vocabulary), **options)
+    return write_correspondences(pairs, targets, output, attrs=dict(dataset=ds.name, condition=condition, options=options))
+
+
+# Adaptation ----------------------------------------------------------------------------------
+
+def loss_statistics(*, dataset: dict, backbone: str, backbone_options: dict, options: dict, device: str,
+                    correspondences: Path, features: Path, split: Path | None, threads: int, output: Path) -> Path:
+    """Every loss's mean, std and gradient norm under the starting network (CSV)."""
+    _torch_threads(threads)
+    from .adaptation import measure_statistics
+
+    return measure_statistics(dataset=dataset, backbone=backbone, backbone_options=backbone_options, options=options,
+                              device=device, correspondences=correspondences, features=features, split=split, output=output)
+
+
+def adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict, device: str, correspondences: Path,
+          features: Path, statistics: Path | None, split: Path | None, threads: int, model: Path, log: Path) -> Path:
+    """Train the last layer with one method's losses for one target condition (model.pt,
+    training_log.csv)."""
+    _torch_threads(threads)
+    from .adaptation import train_method
+    from .methods import MethodSpec
+
+    return train_method(dataset=dataset, backbone=backbone, backbone_options=backbone_options,
+                        method=MethodSpec.from_param(method), device=device, correspondences=correspondences,
+                        features=features, statistics=statistics, split=split, model=model, log=log)
+
+
+def adapted_query_features(*, dataset: dict, split: Path, splits: list[str], backbone: str, options: dict, device: str,
+                           models: list[Path], method: str, threads: int, output: Path) -> Path:
+    """Features of the queries in the roles `splits`, each condition's with the model
+    adapted for it (`models`: one per target condition, in config order)."""
+    _torch_threads(threads)
+    from .adaptation import extract_adapted
+
+    test_names = evaluation_queries(read_split(split), splits)
+    return extract_adapted(dataset=dataset, backbone=backbone, options=options, device=device, names=test_names,
+                           models=dict(zip(dataset["target_conditions"], models)), output=output,
+                           attrs=dict(dataset=dataset["name"], images=" and ".join(splits), method=method, options=dict(options)))
+
+
+# Localization and evaluation -----------------------------------------------------------------
+
+def localize(*, dataset: dict, method: str, split: Path, splits: list[str], features: Path, matches: Path, pairs: Path,
+             db: Path, model: Path, options: dict, poses: Path, log: Path) -> Path:
+    """Poses of the queries in the roles `splits` against the fixed map (submission file
+    `poses`, per-query log `log`)."""
+    from .localization import run_localization
+    from .pairs import pairs_by_query
+
+    ds = load_dataset(**dataset)
+    run_localization(ds, _names_in(split, splits), pairs_by_query(read_pairs(pairs), options["num_pairs"]),
+                     features, matches, db, model, options, poses, log,
+                     attrs=dict(dataset=ds.name, method=method, options=options))
+    return Path(poses)
+
+
+def evaluate(*, dataset: dict, method: str, split: Path, splits: list[str], poses: Path, thresholds: list, recall: Path,
+             errors: Path) -> Path:
+    """Pose recall of one method's queries in the roles `splits` at each threshold, and
+    the per-query errors."""
+    from .evaluation import method_recall, write_csv
+    from .io.poses import read_poses
+
+    ds = load_dataset(**dataset)
+    table, per_query = method_recall(method, ds, evaluation_queries(read_split(split), splits), read_poses(poses),
+                                     [tuple(t) for t in thresholds])
+    write_csv(per_query, errors)
+    return write_csv(table, recall)
+
+
+def recall_table(*, inputs: list[Path], output: Path) -> Path:
+    """The methods' recall tables in one."""
+    from .evaluation import aggregate, write_csv
+
+    return write_csv(aggregate(inputs), output)
+
+
+def sweep_table(*, inputs: list[Path], columns: list[dict], sweep: str, table: Path, markdown: Path) -> Path:
+    """A sweep's points in one table (CSV and Markdown)."""
+    from .evaluation import write_csv
+    from .io.files import atomic_write
+    from .sweeps import SWEEP_KEYS, sweep_markdown
+    from .sweeps import sweep_table as points_table
+
+    df = points_table(list(zip(inputs, columns)))
+    write_csv(df, table)
+    with atomic_write(markdown) as tmp:
+        tmp.write_text(sweep_markdown(df, SWEEP_KEYS[sweep]))
+    return Path(table)
+
+
+# Report ---------------------------------------------------------------------------------------
+
+def report_recall(*, recall: Path, table: Path, bars: Path) -> Path:
+    """The recall table as Markdown and as bars."""
+    import pandas as pd
+
+    from .io.files import atomic_write
+    from .report import recall_bars, recall_markdown
+
+    df = pd.read_csv(recall)
+    with atomic_write(table) as tmp:
+        tmp.write_text(recall_markdown(df))
+    recall_bars(df, bars)
+    return Path(table)
+
+
+def report_training(*, dataset: dict, logs: dict[str, Path], shown: str, split: Path, before: Path, after: Path,
+                    features_before: Path, features_after: Path, db: Path, model: Path, curves: Path, matches: Path) -> Path:
+    """Training curves of every trained method, and the inlier matches of a representative
+    test query before and after adaptation (the `shown` method)."""
+    from .report import qualitative_matches, training_curves
+
+    training_curves(logs, curves)
+    ds: Dataset = load_dataset(**dataset)
+    condition = ds.target_conditions[0]
+    tests = _names_in(split, ["test"], condition)
+    qualitative_matches(ds, condition, tests, shown, before=before, after=after, features_before=features_before,
+                        features_after=features_after, db=db, model=model, output=matches)
+    logger.info("report figures: %s, %s", curves, matches)
+    return Path(curves)
