@@ -217,7 +217,7 @@ def case_localization(rate: dict, n=60) -> list[dict]:
     from adaptloc.datasets import load_dataset
     from adaptloc.io.h5 import read_features
     from adaptloc.io.pairs import read_pairs
-    from adaptloc.localization import MapIndex, correspondences_2d3d, localize_queries
+    from adaptloc.localization import MapIndex, localize_queries
     from adaptloc.pairs import pairs_by_query
     from adaptloc.splits import read_split
 

@@ -5,7 +5,6 @@ import pytest
 import torch
 
 from adaptloc.backbones.base import Features
-from adaptloc.camera import Camera
 from adaptloc.datasets.base import View
 from adaptloc.features import extract_features
 from adaptloc.geometry import Pose

@@ -1,5 +1,5 @@
-"""Entry points of the adaptation stages: loss statistics and training of one method for
-one target condition, from the files the earlier stages wrote."""
+"""The adaptation stages' work: the loss statistics under the starting network, and the
+training of one method for one target condition, from the files earlier stages wrote."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -89,32 +89,3 @@ def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method
     provenance = dict(configured_weights=dict(method.weights), weighting=weighting, backbone_options=dict(backbone_options),
                       correspondences=str(correspondences), shots=method.shots)
     return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, provenance)
-
-
-def model_for_condition(condition: str, target_conditions: list[str]) -> str:
-    """The target condition whose adapted model localizes `condition`'s queries: its own,
-    or the first target condition's for the others (one model deployed for every query)."""
-    return condition if condition in target_conditions else target_conditions[0]
-
-
-def extract_adapted(*, dataset: dict, backbone: str, options: dict, device: str, names: dict[str, list[str]],
-                    models: dict[str, Path], output: Path, attrs: dict) -> Path:
-    """Queries of every condition (`names`), each extracted with the model adapted for it."""
-    from .backbones import LearnedExtractor
-    from .features import extract_groups
-    from .training import load_trainable
-
-    ds = load_dataset(**dataset)
-    net = build_backbone(backbone, options, device)
-    extractor = LearnedExtractor(net, options["max_keypoints"])
-
-    def with_model(condition):
-        def load():
-            path = models[model_for_condition(condition, ds.target_conditions)]
-            meta = load_trainable(net, path)
-            logger.info("%s queries: %s (step %s)", condition, path, meta.get("step"))
-            return extractor
-        return load
-
-    groups = [(with_model(c), n) for c, n in names.items()]
-    return extract_groups(groups, ds.image_root, output, dict(attrs, models={c: str(p) for c, p in models.items()}))

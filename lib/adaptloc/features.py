@@ -1,4 +1,5 @@
-"""Feature extraction to an HDF5 file in hloc's layout."""
+"""Feature extraction to an HDF5 file in hloc's layout, with the starting network or, per
+condition, with the network adapted for it."""
 from __future__ import annotations
 
 import multiprocessing
@@ -65,3 +66,32 @@ def _start_worker(extractor) -> None:
 
 def _extract_in_worker(path: Path):
     return _worker_extractor.extract(read_image(path))
+
+
+def model_for_condition(condition: str, target_conditions: list[str]) -> str:
+    """The target condition whose adapted model localizes `condition`'s queries: its own,
+    or the first target condition's for the others (one model deployed for every query)."""
+    return condition if condition in target_conditions else target_conditions[0]
+
+
+def extract_adapted(*, dataset: dict, backbone: str, options: dict, device: str, names: dict[str, list[str]],
+                    models: dict[str, Path], output: Path, attrs: dict) -> Path:
+    """Queries of every condition (`names`), each extracted with the model adapted for it."""
+    from .backbones import LearnedExtractor, build_backbone
+    from .datasets import load_dataset
+    from .training import load_trainable
+
+    ds = load_dataset(**dataset)
+    net = build_backbone(backbone, options, device)
+    extractor = LearnedExtractor(net, options["max_keypoints"])
+
+    def with_model(condition):
+        def load():
+            path = models[model_for_condition(condition, ds.target_conditions)]
+            meta = load_trainable(net, path)
+            logger.info("%s queries: %s (step %s)", condition, path, meta.get("step"))
+            return extractor
+        return load
+
+    groups = [(with_model(c), n) for c, n in names.items()]
+    return extract_groups(groups, ds.image_root, output, dict(attrs, models={c: str(p) for c, p in models.items()}))

@@ -6,7 +6,6 @@ from collections import OrderedDict
 from pathlib import Path
 
 import h5py
-import numpy as np
 import torch
 from tqdm import tqdm
 

@@ -244,7 +244,7 @@ def adapted_query_features(*, dataset: dict, split: Path, splits: list[str], bac
     """Features of the queries in the roles `splits`, each condition's with the model
     adapted for it (`models`: one per target condition, in config order)."""
     _torch_threads(threads)
-    from .adaptation import extract_adapted
+    from .features import extract_adapted
 
     test_names = evaluation_queries(read_split(split), splits)
     return extract_adapted(dataset=dataset, backbone=backbone, options=options, device=device, names=test_names,

@@ -1,0 +1,92 @@
+"""Are two results folders the same run? For a refactoring that must not change outputs.
+
+Compares every file of A with the file of the same path in B: byte for byte; HDF5 files
+also dataset by dataset and attribute by attribute, so that a file whose data are equal
+but whose provenance attributes differ (a new attribute, a renamed path) is told apart from
+one whose data changed. model.pt files are compared tensor by tensor. Logs, Snakemake's
+own files and figures (PNG metadata) are skipped.
+
+    python benchmarks/same_outputs.py results/demo /elsewhere/results/demo
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+SKIP_SUFFIXES = (".log", ".png")
+SKIP_PARTS = ("logs", ".snakemake")
+
+
+def h5_items(path: Path) -> tuple[dict, dict]:
+    data, attrs = {}, {}
+    with h5py.File(path, "r") as f:
+        attrs["/"] = dict(f.attrs)
+        def visit(name, obj):
+            attrs[name] = dict(obj.attrs)
+            if isinstance(obj, h5py.Dataset):
+                data[name] = obj[()]
+        f.visititems(visit)
+    return data, attrs
+
+
+def same_value(a, b) -> bool:
+    try:
+        return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=np.asarray(a).dtype.kind == "f")
+    except TypeError:
+        return bool(np.all(np.asarray(a) == np.asarray(b)))
+
+
+def compare_h5(a: Path, b: Path) -> tuple[list[str], list[str]]:
+    """(data differences, attribute differences)."""
+    (da, aa), (db, ab) = h5_items(a), h5_items(b)
+    data = [f"{k}: only in one" for k in set(da) ^ set(db)] + [k for k in set(da) & set(db) if not same_value(da[k], db[k])]
+    attrs = []
+    for k in set(aa) | set(ab):
+        x, y = aa.get(k, {}), ab.get(k, {})
+        attrs += [f"{k}@{n}" for n in set(x) | set(y) if n not in x or n not in y or not same_value(x[n], y[n])]
+    return sorted(data), sorted(attrs)
+
+
+def compare_model(a: Path, b: Path) -> list[str]:
+    import torch
+
+    x, y = torch.load(a, weights_only=True), torch.load(b, weights_only=True)
+    sa, sb = x["state_dict"], y["state_dict"]
+    return [k for k in set(sa) | set(sb) if k not in sa or k not in sb or not torch.equal(sa[k], sb[k])]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("a", type=Path)
+    ap.add_argument("b", type=Path)
+    args = ap.parse_args()
+    files = sorted(p.relative_to(args.a) for p in args.a.rglob("*") if p.is_file()
+                   and p.suffix not in SKIP_SUFFIXES and not set(p.relative_to(args.a).parts) & set(SKIP_PARTS))
+    identical, provenance, different, missing = [], [], [], []
+    for rel in files:
+        a, b = args.a / rel, args.b / rel
+        if not b.exists():
+            missing.append(str(rel))
+        elif a.read_bytes() == b.read_bytes():
+            identical.append(str(rel))
+        elif a.suffix == ".h5":
+            data, attrs = compare_h5(a, b)
+            (different if data else provenance).append(f"{rel}: " + ", ".join(data or attrs)[:300])
+        elif a.name == "model.pt":
+            tensors = compare_model(a, b)
+            (different if tensors else provenance).append(f"{rel}: " + (", ".join(tensors) or "same weights, other metadata"))
+        else:
+            different.append(str(rel))
+    print(f"{len(files)} files: {len(identical)} byte-identical, {len(provenance)} equal data with other provenance, "
+          f"{len(different)} different, {len(missing)} missing in {args.b}")
+    for title, rows in (("equal data, other provenance", provenance), ("DIFFERENT", different), ("missing", missing)):
+        if rows:
+            print(f"\n{title}:")
+            print("\n".join(f"  {r}" for r in rows))
+    sys.exit(1 if different or missing else 0)
+
+
+if __name__ == "__main__":
+    main()
