@@ -3,6 +3,7 @@ import re
 from pathlib import Path
 
 from adaptloc import methods as method_options
+from adaptloc.datasets.manifest import fingerprint
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
 
 DATASETS = config["datasets"]
@@ -28,6 +29,7 @@ wildcard_constraints:
     trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
     sweep="|".join(SWEEPS),
     shots=r"\d+",
+    part="reference|queries",
     statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups.values()})) or "no-statistics",
 
 
@@ -38,8 +40,8 @@ def dataset_params(wildcards):
 
 
 def dataset_files(wildcards):
-    """The dataset folders a stage reads: generated for synthetic datasets, placed by the
-    user otherwise (a missing one stops the run with its path)."""
+    """The dataset folders the manifest lists: generated for synthetic datasets, placed by
+    the user otherwise (a missing one stops the run with its path)."""
     c = DATASETS[wildcards.dataset]
     root = Path(c["root"])
     if c["type"] == "robotcar":
@@ -47,6 +49,22 @@ def dataset_files(wildcards):
     if c["type"] == "synthetic":
         return [root]
     return [root / "images_upright", root / "queries", root / "3D-models"]
+
+
+def manifest(*parts):
+    """The dataset manifest parts a stage reads (results/{dataset}/manifest/{part}.csv):
+    stages take these instead of the dataset folders, whose mtimes miss a repaired file."""
+    return lambda w: [f"results/{w.dataset}/manifest/{p}.csv" for p in parts]
+
+
+def manifest_fingerprint(w):
+    """The manifest rule's rerun trigger, computed now, at DAG build (library:
+    adaptloc.datasets.manifest). A synthetic dataset is the generate rule's output, which
+    may not exist yet: a constant, or every run after the first would rerun everything."""
+    c = DATASETS[w.dataset]
+    if c["type"] == "synthetic":
+        return "generated"
+    return fingerprint(c["type"], c["root"], w.part, config["manifest"])
 
 
 def training_options(w):
@@ -66,11 +84,11 @@ def statistics_options(w):
 
 
 def training_inputs(w, method):
-    """What training reads: the dataset, the correspondences, the fixed reference
+    """What training reads: the target images, the correspondences, the fixed reference
     features, and the split where a number of shots picks the training images."""
     backbone = DATASETS[w.dataset]["backbone"]
     inputs = dict(
-        dataset=dataset_files(w),
+        dataset=manifest("queries")(w),
         correspondences=f"results/{w.dataset}/correspondences/{w.condition}.h5",
         features=f"results/{w.dataset}/features/{backbone}-db.h5",
     )

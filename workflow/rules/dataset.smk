@@ -1,4 +1,5 @@
-# Dataset stages: generation of the embedded synthetic datasets, and the few-shot split.
+# Dataset stages: generation of the embedded synthetic datasets, the dataset manifest, and
+# the few-shot split.
 
 for _name in SYNTHETIC_DATASETS:
 
@@ -19,9 +20,31 @@ for _name in SYNTHETIC_DATASETS:
             "../scripts/generate_synthetic.py"
 
 
-rule split:
+# The files of one part of a dataset (reference | queries), which the stages take as input
+# instead of its folders. The fingerprint param changes when a file of the part is
+# repaired, replaced, added or removed, and Snakemake's params trigger reruns this job.
+rule manifest:
     input:
         dataset_files,
+    output:
+        "results/{dataset}/manifest/{part}.csv",
+    params:
+        dataset=dataset_params,
+        mode=config["manifest"],
+        fingerprint=manifest_fingerprint,
+    log:
+        "results/{dataset}/logs/manifest-{part}.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    script:
+        "../scripts/manifest.py"
+
+
+rule split:
+    input:
+        manifest("queries"),
     output:
         "results/{dataset}/splits.csv",
     params:

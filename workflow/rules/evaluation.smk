@@ -3,7 +3,7 @@
 
 rule evaluate:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
         poses="results/{dataset}/{method}/poses.txt",
     output:
@@ -25,7 +25,7 @@ rule evaluate:
 
 use rule evaluate as evaluate_validation with:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
         poses="results/{dataset}/{method}/validation/poses.txt",
     output:

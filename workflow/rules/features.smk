@@ -3,7 +3,7 @@
 
 rule reference_features:
     input:
-        dataset_files,
+        manifest("reference"),
     output:
         "results/{dataset}/features/{backbone}-db.h5",
     params:

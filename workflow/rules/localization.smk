@@ -4,7 +4,7 @@
 
 rule adapted_query_features:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
         models=lambda w: [f"results/{w.dataset}/adaptation/{w.trained}/{c}/model.pt" for c in DATASETS[w.dataset]["target_conditions"]],
     output:
@@ -50,7 +50,7 @@ rule query_matches:
 
 rule localize:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         features=query_features,
         matches="results/{dataset}/matches/{method}-queries.h5",
@@ -109,7 +109,7 @@ use rule query_matches as validation_matches with:
 
 use rule localize as localize_validation with:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         features=validation_features,
         matches="results/{dataset}/matches/{method}-validation.h5",

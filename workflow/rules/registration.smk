@@ -4,7 +4,7 @@
 
 rule pretrained_query_features:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
     output:
         "results/{dataset}/features/pretrained-queries.h5",
@@ -46,7 +46,7 @@ rule retrieval_pairs:
 
 rule registration_features:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
     output:
         "results/{dataset}/features/sift-registration.h5",
@@ -109,7 +109,7 @@ rule registration_learned_matches:
 
 rule registration:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
         features="results/{dataset}/features/sift-registration.h5",
         matches="results/{dataset}/matches/sift-registration.h5",
@@ -136,7 +136,7 @@ rule registration:
 
 rule correspondences:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         registration="results/{dataset}/registration/{condition}.h5",
         model=lambda w: f"results/{w.dataset}/sfm/{DATASETS[w.dataset]['backbone']}",
         features=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",

@@ -20,7 +20,7 @@ rule report_recall:
 rule report_training:
     input:
         logs=lambda w: [f"results/{w.dataset}/adaptation/{m}/{c}/training_log.csv" for m in TRAINED for c in DATASETS[w.dataset]["target_conditions"]],
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         before="results/{dataset}/pretrained/localization.h5",
         after=f"results/{{dataset}}/{SHOWN}/localization.h5",

@@ -3,7 +3,7 @@
 
 rule reference_pairs:
     input:
-        dataset_files,
+        manifest("reference"),
     output:
         "results/{dataset}/pairs/db.txt",
     params:
@@ -41,7 +41,7 @@ rule reference_matches:
 
 rule sfm:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference"),
         features="results/{dataset}/features/{backbone}-db.h5",
         matches="results/{dataset}/matches/{backbone}-db.h5",
         pairs="results/{dataset}/pairs/db.txt",
