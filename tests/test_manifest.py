@@ -2,12 +2,14 @@
 a file's size, mtime (or content), and through Snakemake a repaired, replaced or added
 image reruns the side of the DAG that reads it, and only that side."""
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from PIL import Image
 
 from adaptloc.datasets import DatasetError, load_dataset
@@ -191,3 +193,133 @@ def test_manifest_csv_lists_the_part_and_is_written_atomically(tmp_path):
         write_manifest("aachen", tmp_path / "empty", "reference", "stat", out / "reference.csv")
     with pytest.raises(ValueError, match=r"manifest must be one of \('stat', 'content'\)"):
         fingerprint("aachen", root, "queries", "mtime")
+
+
+# ---------------------------------------------------------------- through Snakemake
+#
+# A user-placed dataset (type aachen: the layout written by the test, as a user unzips it)
+# with every output of the tiny configuration present and up to date, then one file
+# changed: the dry run's jobs show what a real run would redo. Outputs are placeholders
+# (`--touch` records each job's metadata, params included), except the manifests, which
+# run for real: their CSVs and fingerprints are the thing tested.
+
+TARGETS = ["results/tiny/recall.csv", "results/tiny/validation.csv", "results/tiny/report/recall.md",
+           "results/tiny/report/recall.png", "results/tiny/report/training_curves.png", "results/tiny/report/matches.png"]
+REFERENCE_SIDE = {"reference_features", "reference_pairs", "reference_matches", "sfm", "vocabulary"}
+QUERY_SIDE = {"split", "pretrained_query_features", "registration_features"}  # read query images and nothing of the reference side
+BOTH = {"retrieval_pairs", "registration", "correspondences", "adapt", "localize", "evaluate", "report_training"}
+
+
+def scheduled(work, cfg):
+    """What a dry run towards TARGETS would do: rule -> number of jobs, and for each
+    manifest job its part -> the reason Snakemake gives."""
+    r = snakemake(work, cfg, *TARGETS)
+    out = r.stdout + r.stderr
+    assert r.returncode == 0, out[-3000:]
+    if "Nothing to be done" in out:
+        return {}, {}
+    lines = out.splitlines()
+    jobs = {}
+    for line in lines[lines.index(next(l for l in lines if l.split() == ["job", "count"])) + 2:]:  # the job stats table
+        rule, count = line.split()
+        if rule == "total":
+            assert int(count) == sum(jobs.values())
+            break
+        jobs[rule] = int(count)
+    manifests = {}
+    for block in re.split(r"\n(?=(?:local)?rule \w+:\n)", out):
+        if block.startswith(("rule manifest:", "localrule manifest:")):
+            fields = dict(line.strip().split(": ", 1) for line in block.splitlines()[1:] if ": " in line)
+            manifests[fields["wildcards"].split("part=")[1]] = fields["reason"]
+    return jobs, manifests
+
+
+@pytest.fixture(scope="module")
+def up_to_date(tmp_path_factory):
+    work = tmp_path_factory.mktemp("placed")
+    write_aachen_layout(work / "datasets" / "tiny", n_db=6, n_night=12)
+    config = tiny_config()
+    config["datasets"]["tiny"] = {k: v for k, v in config["datasets"]["tiny"].items() if k != "synthetic"} | {"type": "aachen"}
+    cfg = write_config(work / "config.yaml", config)
+    r = snakemake(work, cfg, "results/tiny/manifest/reference.csv", "results/tiny/manifest/queries.csv", dry_run=False)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    r = snakemake(work, cfg, *TARGETS, "--summary", dry_run=False)  # lists the DAG's files, runs nothing
+    assert r.returncode == 0, r.stderr[-2000:]
+    old = (work / "results" / "tiny" / "manifest" / "queries.csv").stat().st_mtime - 3600
+    for line in r.stdout.splitlines()[1:]:
+        name, _, rule, *_ = line.split("\t")
+        assert _, f"not a summary line: {line!r}"
+        path = work / name
+        if not path.exists():
+            path.mkdir(parents=True) if rule == "sfm" else (path.parent.mkdir(parents=True, exist_ok=True), path.touch())
+            os.utime(path, (old, old))  # older than the manifests: `--touch` then touches (and records) every job
+    r = snakemake(work, cfg, *TARGETS, "--touch", dry_run=False)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    return work
+
+
+@pytest.fixture
+def placed(up_to_date, tmp_path):
+    work = shutil.copytree(up_to_date, tmp_path / "work", symlinks=True)  # mtimes kept (copy2)
+    return work, work / "config.yaml", work / "datasets" / "tiny" / "images_upright"
+
+
+def test_a_placed_dataset_left_alone_reruns_nothing(placed):
+    work, cfg, _ = placed
+    assert scheduled(work, cfg) == ({}, {})
+
+
+def rewrite_same_bytes(image):
+    data = image.read_bytes()
+    image.unlink()
+    image.write_bytes(data)
+    st = image.stat()
+    os.utime(image, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # a second later, whatever the clock's resolution
+
+
+def replace_image(image):
+    rng = np.random.default_rng(1)
+    w, h = Image.open(image).size
+    Image.fromarray(rng.integers(0, 255, (h, w, 3), dtype=np.uint8)).save(image)
+
+
+def add_reference_image(images):
+    shutil.copy(images / "db" / "1001.jpg", images / "db" / "1099.jpg")
+
+
+@pytest.mark.parametrize("change", [
+    lambda images: rewrite_same_bytes(images / "db" / "1002.jpg"),
+    lambda images: replace_image(images / "db" / "1002.jpg"),
+    add_reference_image,
+], ids=["rewritten-same-bytes", "replaced", "added"])
+def test_a_repaired_reference_image_reruns_the_reference_side(placed, change):
+    work, cfg, images = placed
+    change(images)
+    jobs, manifests = scheduled(work, cfg)
+    assert list(manifests) == ["reference"] and "Params have changed" in manifests["reference"]  # the fingerprint
+    assert jobs["reference_features"] == 2 and jobs["sfm"] == 2  # xfeat and sift
+    assert REFERENCE_SIDE | BOTH <= set(jobs)
+    assert not QUERY_SIDE & set(jobs), f"query-side jobs rerun: {QUERY_SIDE & set(jobs)}"
+
+
+def test_a_replaced_query_image_reruns_the_query_side_and_not_sfm(placed):
+    work, cfg, images = placed
+    replace_image(images / "query" / "night" / "nexus5x" / "IMG_003.jpg")
+    jobs, manifests = scheduled(work, cfg)
+    assert list(manifests) == ["queries"] and "Params have changed" in manifests["queries"]
+    assert QUERY_SIDE | BOTH <= set(jobs)  # retrieval_pairs: the pretrained query features change
+    assert not REFERENCE_SIDE & set(jobs), f"reference-side jobs rerun: {REFERENCE_SIDE & set(jobs)}"
+
+
+def test_content_mode_ignores_a_rewrite_with_the_same_bytes(placed):
+    """With `manifest: content` only a change of bytes reruns (each DAG build reads every file)."""
+    work, cfg, images = placed
+    config = yaml.safe_load(cfg.read_text()) | {"manifest": "content"}
+    content = write_config(work / "content.yaml", config)
+    r = snakemake(work, content, *TARGETS, "--touch", dry_run=False)  # the new mode's fingerprints recorded
+    assert r.returncode == 0, r.stderr[-2000:]
+    rewrite_same_bytes(images / "db" / "1002.jpg")
+    assert scheduled(work, content) == ({}, {})
+    replace_image(images / "db" / "1002.jpg")
+    jobs, manifests = scheduled(work, content)
+    assert list(manifests) == ["reference"] and "sfm" in jobs
