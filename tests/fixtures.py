@@ -80,3 +80,37 @@ def write_point_scene(d: Path, n_points: int = 3000) -> dict:
         for v in views:
             write_features(f, v.name, observe(v, X, desc, rng)[0])
     return dict(dir=d, X=X, desc=desc, views=views)
+
+
+def tiny_training_setup():
+    """Training inputs whose answer is known: a real day image (skimage's astronaut, 256 px)
+    paired with a darker copy of itself through the real XFeat, so the correspondences are
+    the identity. Returns (backbone, target cache, pair); the same in every process."""
+    import skimage.data
+    import torch
+
+    from adaptloc.backbones.xfeat import XFeatBackbone
+    from adaptloc.training import Pair, TargetCache
+
+    class ImageCache(TargetCache):
+        """TargetCache over in-memory images instead of files."""
+
+        def __init__(self, backbone, images):
+            self.trunks, self.scales = {}, {}
+            for name, image in images.items():
+                x, scale = backbone.preprocess(image)
+                with torch.no_grad():
+                    self.trunks[name] = backbone.trunk(x)
+                self.scales[name] = scale
+
+    torch.manual_seed(0)
+    backbone = XFeatBackbone(device="cpu")
+    day = np.ascontiguousarray(skimage.data.astronaut()[:256, :256])
+    night = (day.astype(np.float32) * 0.25).astype(np.uint8)
+    source = backbone.extract(day, 256)
+    cache = ImageCache(backbone, {"night.jpg": night})
+    xy = torch.from_numpy(source.keypoints)
+    desc = torch.from_numpy(source.descriptors)
+    pair = Pair("night.jpg", desc, torch.from_numpy(source.scores), xy, xy.clone(),
+                torch.zeros(len(xy), dtype=torch.long), desc, xy, torch.arange(len(xy)))
+    return backbone, cache, pair

@@ -2,43 +2,21 @@
 copy of itself (correspondences are the identity), so the answer is known."""
 import dataclasses
 
-import numpy as np
 import pandas as pd
 import pytest
-import skimage.data
 import torch
 
 from adaptloc import training
 from adaptloc.backbones.xfeat import XFeatBackbone
-from adaptloc.training import (SCORE_WEIGHTS, LossStatistics, Pair, TargetCache, TrainingError, TrainingOptions, load_trainable,
+from adaptloc.training import (SCORE_WEIGHTS, LossStatistics, Pair, TrainingError, TrainingOptions, load_trainable,
                                matching_quality, resolve_weights, train, triplet_weights)
 
-
-class ImageCache(TargetCache):
-    """TargetCache over in-memory images instead of files."""
-
-    def __init__(self, backbone, images):
-        self.trunks, self.scales = {}, {}
-        for name, image in images.items():
-            x, scale = backbone.preprocess(image)
-            with torch.no_grad():
-                self.trunks[name] = backbone.trunk(x)
-            self.scales[name] = scale
+from .fixtures import tiny_training_setup
 
 
 @pytest.fixture()
 def setup():
-    torch.manual_seed(0)
-    backbone = XFeatBackbone(device="cpu")
-    day = np.ascontiguousarray(skimage.data.astronaut()[:256, :256])
-    night = (day.astype(np.float32) * 0.25).astype(np.uint8)
-    source = backbone.extract(day, 256)
-    cache = ImageCache(backbone, {"night.jpg": night})
-    xy = torch.from_numpy(source.keypoints)
-    desc = torch.from_numpy(source.descriptors)
-    pair = Pair("night.jpg", desc, torch.from_numpy(source.scores), xy, xy.clone(),
-                torch.zeros(len(xy), dtype=torch.long), desc, xy, torch.arange(len(xy)))
-    return backbone, cache, pair
+    return tiny_training_setup()
 
 
 def test_training_updates_only_the_trainable_part_and_logs_every_step(setup, tmp_path):
