@@ -13,8 +13,8 @@ properties:
       what makes a changed dataset file rerun the stages that read it (results/{name}/manifest/):
       stat = its size and mtime (a repaired, replaced, added or removed file; a copy with the same
       bytes but a new mtime also reruns), content = its sha256 (only a change of bytes reruns;
-      reads the whole dataset at every DAG build: minutes for Aachen); synthetic datasets rerun
-      when regenerated
+      reads every byte of the dataset at every DAG build); synthetic datasets rerun when
+      regenerated
     type: string
     enum: [stat, content]
     default: stat
