@@ -38,6 +38,7 @@ default-resources:
 # CPUs per job (sbatch --cpus-per-task); the scripts use this many threads.
 set-threads:
   generate_demo: 4
+  manifest: 1
   split: 1
   reference_features: 8
   reference_pairs: 1
@@ -74,6 +75,9 @@ set-threads:
 set-resources:
   generate_demo:
     mem_mb: 8000
+    runtime: 60
+  manifest:                    # a stat of every dataset file (manifest: content reads them all)
+    mem_mb: 2000
     runtime: 60
   split:
     mem_mb: 2000
