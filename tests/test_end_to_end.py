@@ -45,6 +45,15 @@ def test_intermediate_files_say_what_made_them(run):
     assert log.step.max() == 6
 
 
+def test_a_second_run_has_nothing_to_do(run):
+    """The synthetic dataset's manifests have a constant fingerprint (the dataset is the
+    generate rule's output): a second `snakemake` after a fresh run reruns nothing."""
+    work, cfg = run
+    r = snakemake(work, cfg, "all")
+    assert r.returncode == 0, r.stderr
+    assert "Nothing to be done" in r.stdout + r.stderr, (r.stdout + r.stderr)[-3000:]
+
+
 def test_changing_one_weight_reruns_only_that_methods_chain(run):
     work, cfg = run
     config = yaml.safe_load(cfg.read_text())
