@@ -1,5 +1,6 @@
 # adaptloc: few-shot domain adaptation of learned local features for visual localization.
-# Rules only name files; workflow/scripts/ do I/O; lib/adaptloc holds the logic.
+# Rules only name files; each rule's script calls its entry in lib/adaptloc/stages.py,
+# where the logic lives.
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
@@ -16,12 +17,10 @@ report: "workflow/report/workflow.rst"
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/dataset.smk"
-include: "workflow/rules/features.smk"
-include: "workflow/rules/sfm.smk"
-include: "workflow/rules/vocabulary.smk"
+include: "workflow/rules/reference.smk"
+include: "workflow/rules/query.smk"
 include: "workflow/rules/registration.smk"
 include: "workflow/rules/adaptation.smk"
-include: "workflow/rules/localization.smk"
 include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/report.smk"
 

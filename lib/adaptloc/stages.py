@@ -56,6 +56,14 @@ def split(*, dataset: dict, options: dict, output: Path) -> Path:
     return write_split(make_split(load_dataset(**dataset), **options), output)
 
 
+def manifest(*, dataset: dict, part: str, mode: str, output: Path) -> Path:
+    """The files of one part of the dataset (reference | queries) with their size and
+    mtime (and sha256 in content mode): what the stages reading that part depend on."""
+    from .datasets.manifest import write_manifest
+
+    return write_manifest(dataset["type"], dataset["root"], part, mode, output)
+
+
 # Reference side ----------------------------------------------------------------------------
 
 def reference_features(*, dataset: dict, backbone: str, options: dict, device: str, threads: int, output: Path) -> Path:

@@ -11,8 +11,8 @@ rule loss_statistics:
         "results/{dataset}/adaptation/loss_statistics/{statistics}/{condition}.csv",
     params:
         dataset=dataset_params,
-        backbone=lambda w: DATASETS[w.dataset]["backbone"],
-        backbone_options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
+        backbone=learned_backbone,
+        backbone_options=learned_backbone_options,
         options=lambda w: STATISTICS[w.dataset][w.statistics],
         device=config["device"],
     log:
@@ -36,8 +36,8 @@ rule adapt:
         log=report("results/{dataset}/adaptation/{trained}/{condition}/training_log.csv", caption="../report/training_log.rst", category="Training"),
     params:
         dataset=dataset_params,
-        backbone=lambda w: DATASETS[w.dataset]["backbone"],
-        backbone_options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
+        backbone=learned_backbone,
+        backbone_options=learned_backbone_options,
         method=lambda w: SPECS[w.dataset][w.trained].param(),
         device=config["device"],
     log:

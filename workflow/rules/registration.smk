@@ -1,52 +1,11 @@
-# Query-side inputs shared by every method (retrieval from the starting network), and the
-# registration of the few-shot target images against the SIFT model.
-
-
-rule pretrained_query_features:
-    input:
-        dataset=dataset_files,
-        split="results/{dataset}/splits.csv",
-    output:
-        "results/{dataset}/features/pretrained-queries.h5",
-    params:
-        dataset=dataset_params,
-        backbone=lambda w: DATASETS[w.dataset]["backbone"],
-        options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
-        device=config["device"],
-    log:
-        "results/{dataset}/logs/features-pretrained-queries.log",
-    threads: 2
-    resources:
-        mem_mb=4000,
-        runtime=60,
-    script:
-        "../scripts/query_features.py"
-
-
-rule retrieval_pairs:
-    input:
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
-        queries="results/{dataset}/features/pretrained-queries.h5",
-        vocabulary=lambda w: f"results/{w.dataset}/vocabulary/{DATASETS[w.dataset]['backbone']}.h5",
-        split="results/{dataset}/splits.csv",
-    output:
-        "results/{dataset}/pairs/queries.txt",
-    params:
-        dataset=dataset_params,
-        options=config["retrieval"],
-    log:
-        "results/{dataset}/logs/pairs-queries.log",
-    threads: 1
-    resources:
-        mem_mb=4000,
-        runtime=30,
-    script:
-        "../scripts/retrieval_pairs.py"
+# Registration of the few-shot target images against the SIFT model (kept with enough
+# inliers, and where the learned features support the pose), and the training
+# correspondences they give.
 
 
 rule registration_features:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
     output:
         "results/{dataset}/features/sift-registration.h5",
@@ -87,7 +46,7 @@ rule registration_matches:
 rule registration_learned_matches:
     input:
         queries="results/{dataset}/features/pretrained-queries.h5",
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
+        db=learned_db_features,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -110,7 +69,7 @@ rule registration_learned_matches:
 
 rule registration:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
         features="results/{dataset}/features/sift-registration.h5",
         matches="results/{dataset}/matches/sift-registration.h5",
@@ -118,7 +77,7 @@ rule registration:
         model="results/{dataset}/sfm/sift",
         learned_features="results/{dataset}/features/pretrained-queries.h5",
         learned_matches="results/{dataset}/matches/pretrained-registration.h5",
-        learned_model=lambda w: f"results/{w.dataset}/sfm/{DATASETS[w.dataset]['backbone']}",
+        learned_model=learned_map,
     output:
         "results/{dataset}/registration/{condition}.h5",
     params:
@@ -137,11 +96,11 @@ rule registration:
 
 rule correspondences:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         registration="results/{dataset}/registration/{condition}.h5",
-        model=lambda w: f"results/{w.dataset}/sfm/{DATASETS[w.dataset]['backbone']}",
-        features=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
-        vocabulary=lambda w: f"results/{w.dataset}/vocabulary/{DATASETS[w.dataset]['backbone']}.h5",
+        model=learned_map,
+        features=learned_db_features,
+        vocabulary=vocabulary_file,
     output:
         "results/{dataset}/correspondences/{condition}.h5",
     params:

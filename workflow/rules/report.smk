@@ -20,14 +20,14 @@ rule report_recall:
 rule report_training:
     input:
         logs=lambda w: [f"results/{w.dataset}/adaptation/{m}/{c}/training_log.csv" for m in TRAINED for c in DATASETS[w.dataset]["target_conditions"]],
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         before="results/{dataset}/pretrained/localization.h5",
         after=f"results/{{dataset}}/{SHOWN}/localization.h5",
         features_before="results/{dataset}/features/pretrained-queries.h5",
         features_after=f"results/{{dataset}}/features/{SHOWN}-queries.h5",
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
-        model=lambda w: f"results/{w.dataset}/sfm/{DATASETS[w.dataset]['backbone']}",
+        db=learned_db_features,
+        model=learned_map,
     output:
         curves=report("results/{dataset}/report/training_curves.png", caption="../report/training_curves.rst", category="Training"),
         matches=report("results/{dataset}/report/matches.png", caption="../report/matches.rst", category="Qualitative"),

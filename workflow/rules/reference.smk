@@ -1,9 +1,30 @@
-# Reference pairs from the known poses, matching, and triangulation into fixed-pose models.
+# Reference side: features of the reference images (the learned backbone for the
+# localization map, SIFT for the registration map), pairs from the known poses, matching,
+# triangulation into fixed-pose models, and the coarse visual words (VW-CORAL, CD-SOS).
+
+
+rule reference_features:
+    input:
+        manifest("reference"),
+    output:
+        "results/{dataset}/features/{backbone}-db.h5",
+    params:
+        dataset=dataset_params,
+        options=lambda w: config["backbones"][w.backbone],
+        device=config["device"],
+    log:
+        "results/{dataset}/logs/features-{backbone}-db.log",
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=120,
+    script:
+        "../scripts/reference_features.py"
 
 
 rule reference_pairs:
     input:
-        dataset_files,
+        manifest("reference"),
     output:
         "results/{dataset}/pairs/db.txt",
     params:
@@ -40,7 +61,7 @@ rule reference_matches:
 
 rule sfm:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference"),
         features="results/{dataset}/features/{backbone}-db.h5",
         matches="results/{dataset}/matches/{backbone}-db.h5",
         pairs="results/{dataset}/pairs/db.txt",
@@ -57,3 +78,20 @@ rule sfm:
         runtime=120,
     script:
         "../scripts/sfm.py"
+
+
+rule vocabulary:
+    input:
+        features="results/{dataset}/features/{backbone}-db.h5",
+    output:
+        "results/{dataset}/vocabulary/{backbone}.h5",
+    params:
+        options=config["vocabulary"],
+    log:
+        "results/{dataset}/logs/vocabulary-{backbone}.log",
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/vocabulary.py"

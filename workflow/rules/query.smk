@@ -1,18 +1,62 @@
-# Query side per method: features (pretrained shares the starting network), matching to
-# the retrieved reference images, and localization against the fixed map.
+# Query side. Shared by registration and every method: the starting network's features of
+# every query and retrieval. Per method: features (pretrained shares the starting
+# network's), matching to the retrieved reference images, localization against the fixed
+# map; then the validation images through the same stages.
+
+
+rule pretrained_query_features:
+    input:
+        dataset=manifest("queries"),
+        split="results/{dataset}/splits.csv",
+    output:
+        "results/{dataset}/features/pretrained-queries.h5",
+    params:
+        dataset=dataset_params,
+        backbone=learned_backbone,
+        options=learned_backbone_options,
+        device=config["device"],
+    log:
+        "results/{dataset}/logs/features-pretrained-queries.log",
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/query_features.py"
+
+
+rule retrieval_pairs:
+    input:
+        db=learned_db_features,
+        queries="results/{dataset}/features/pretrained-queries.h5",
+        vocabulary=vocabulary_file,
+        split="results/{dataset}/splits.csv",
+    output:
+        "results/{dataset}/pairs/queries.txt",
+    params:
+        dataset=dataset_params,
+        options=config["retrieval"],
+    log:
+        "results/{dataset}/logs/pairs-queries.log",
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/retrieval_pairs.py"
 
 
 rule adapted_query_features:
     input:
-        dataset=dataset_files,
+        dataset=manifest("queries"),
         split="results/{dataset}/splits.csv",
         models=lambda w: [f"results/{w.dataset}/adaptation/{w.trained}/{c}/model.pt" for c in DATASETS[w.dataset]["target_conditions"]],
     output:
         "results/{dataset}/features/{trained}-queries.h5",
     params:
         dataset=dataset_params,
-        backbone=lambda w: DATASETS[w.dataset]["backbone"],
-        options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
+        backbone=learned_backbone,
+        options=learned_backbone_options,
         device=config["device"],
         splits=["test"],
     log:
@@ -28,7 +72,7 @@ rule adapted_query_features:
 rule query_matches:
     input:
         queries=query_features,
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
+        db=learned_db_features,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -51,13 +95,13 @@ rule query_matches:
 
 rule localize:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         features=query_features,
         matches="results/{dataset}/matches/{method}-queries.h5",
         pairs="results/{dataset}/pairs/queries.txt",
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
-        model=lambda w: f"results/{w.dataset}/sfm/{DATASETS[w.dataset]['backbone']}",
+        db=learned_db_features,
+        model=learned_map,
     output:
         poses="results/{dataset}/{method}/poses.txt",
         log="results/{dataset}/{method}/localization.h5",
@@ -83,8 +127,8 @@ use rule adapted_query_features as adapted_validation_features with:
         "results/{dataset}/features/{trained}-validation.h5",
     params:
         dataset=dataset_params,
-        backbone=lambda w: DATASETS[w.dataset]["backbone"],
-        options=lambda w: config["backbones"][DATASETS[w.dataset]["backbone"]],
+        backbone=learned_backbone,
+        options=learned_backbone_options,
         device=config["device"],
         splits=["val"],
     log:
@@ -94,7 +138,7 @@ use rule adapted_query_features as adapted_validation_features with:
 use rule query_matches as validation_matches with:
     input:
         queries=validation_features,
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
+        db=learned_db_features,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -111,13 +155,13 @@ use rule query_matches as validation_matches with:
 
 use rule localize as localize_validation with:
     input:
-        dataset=dataset_files,
+        dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         features=validation_features,
         matches="results/{dataset}/matches/{method}-validation.h5",
         pairs="results/{dataset}/pairs/queries.txt",
-        db=lambda w: f"results/{w.dataset}/features/{DATASETS[w.dataset]['backbone']}-db.h5",
-        model=lambda w: f"results/{w.dataset}/sfm/{DATASETS[w.dataset]['backbone']}",
+        db=learned_db_features,
+        model=learned_map,
     output:
         poses="results/{dataset}/{method}/validation/poses.txt",
         log="results/{dataset}/{method}/validation/localization.h5",
