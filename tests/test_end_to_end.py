@@ -110,3 +110,41 @@ def test_map_points_lie_on_the_rendered_surfaces(run):
     # Relative depth error: 1.2 % here at 320×240 (f = 251 px); 0.25 % (4.4 cm) on the
     # 640×480 demo preset.
     assert np.median(errors) < 0.02
+
+
+def test_sharded_stages_write_the_same_bytes(run, tmp_path):
+    """Extraction, matching and localization in 3 shards each, gathered: the same files as
+    one job per stage (the localization log up to its timings)."""
+    import shutil
+
+    import numpy as np
+
+    work, cfg = run
+    sharded = tmp_path / "sharded"
+    shutil.copytree(work, sharded, symlinks=True)
+    results = sharded / "results" / "tiny"
+    targets = ["features/xfeat-db.h5", "features/sift-db.h5", "features/pretrained-queries.h5", "features/finetune-queries.h5",
+               "matches/xfeat-db.h5", "matches/sift-db.h5", "matches/sift-registration.h5", "matches/pretrained-queries.h5",
+               "matches/finetune-queries.h5", "pretrained/poses.txt", "pretrained/localization.h5"]
+    for t in targets:
+        (results / t).unlink()
+    config = yaml.safe_load(cfg.read_text()) | {"shards": 3}
+    r = snakemake(sharded, write_config(sharded / "sharded.yaml", config), *[f"results/tiny/{t}" for t in targets],
+                  "--rerun-triggers", "mtime", dry_run=False)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    log = r.stdout + r.stderr
+    assert "gather_query_matches" in log and "localize_shard" in log and "reference_features_shard" in log
+    assert not list(results.glob("shards/**/*.h5")), "shard files are temporary"
+    for t in targets[:-1]:
+        assert (results / t).read_bytes() == (work / "results" / "tiny" / t).read_bytes(), t
+    def datasets(path):
+        out = {}
+        with h5py.File(path) as f:
+            f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+            return out, dict(f.attrs)
+
+    (sharded_log, sharded_attrs), (log, attrs) = datasets(results / targets[-1]), datasets(work / "results" / "tiny" / targets[-1])
+    assert sharded_attrs == attrs and list(sharded_log) == list(log) and log
+    for key, value in log.items():
+        if not key.endswith("/seconds"):
+            assert np.array_equal(sharded_log[key], value), key

@@ -66,7 +66,8 @@ def cluster(tmp_path_factory):
 
 
 def slurm_profile(path: Path, cpus: int, mem_mb: int) -> Path:
-    """profiles/slurm fitted to the test node, with fast status polling: no job asks for
+    """profiles/slurm fitted to the test node, with fast status polling and two shards per
+    sharded stage: no job asks for
     more CPUs than the node has or more memory than its share (setup.sh lets two jobs
     share a core), squeue answers status queries (there is no accounting database for
     sacct), and no account is guessed."""
@@ -76,6 +77,7 @@ def slurm_profile(path: Path, cpus: int, mem_mb: int) -> Path:
     for resources in [profile["default-resources"], *profile["set-resources"].values()]:
         resources["mem_mb"] = min(resources["mem_mb"], share)
     profile |= {
+        "config": ["shards=2"],  # the profile shards (8): enough to run shards and gathers as jobs
         "slurm-status-command": "squeue",
         "slurm-init-seconds-before-status-checks": 1,
         "seconds-between-status-checks": 1,
@@ -134,7 +136,8 @@ def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
         assert int(job_cpus) == profile["set-threads"][rule], job
         assert job_mem == f"{profile['set-resources'][rule]['mem_mb']}M", job
         seen.add(rule)
-    assert {"reference_features", "sfm", "adapt", "localize", "recall_table"} <= seen, jobs
+    assert {"reference_features_shard", "gather_reference_features", "sfm", "adapt", "localize_shard", "gather_localize",
+            "recall_table"} <= seen, jobs
 
 
 def test_slurm_recall_equals_the_local_runs(runs):
@@ -147,3 +150,6 @@ def test_slurm_recall_equals_the_local_runs(runs):
     for method in METHODS:
         poses = f"results/tiny/{method}/poses.txt"
         assert (slurm_work / poses).read_text() == (local_work / poses).read_text(), method
+    # Sharded as SLURM jobs and gathered, one job each locally: the same bytes.
+    for name in ("features/xfeat-db.h5", "features/pretrained-queries.h5", "matches/xfeat-db.h5", "matches/finetune-queries.h5"):
+        assert (slurm_work / "results/tiny" / name).read_bytes() == (local_work / "results/tiny" / name).read_bytes(), name

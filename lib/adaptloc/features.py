@@ -20,20 +20,19 @@ def extract_features(extractor, image_root: Path, names: list[str], output: Path
     extractor: has `.name` and `.extract(image: H×W×3 uint8) -> Features`.
     The file is written under a temporary name and renamed when every image is done.
     """
-    return extract_groups([(extractor, names)], image_root, output, attrs)
+    return extract_groups([(extractor, names)], image_root, output, dict(attrs or {}, backbone=extractor.name))
 
 
 def extract_groups(groups: list[tuple[object, list[str]]], image_root: Path, output: Path, attrs: dict | None = None) -> Path:
     """Several (extractor, names) groups into one file, e.g. each query condition with the
     network adapted to it. An extractor may be a callable returning one, so a model is
-    loaded only when its group starts."""
+    loaded only when its group starts. `attrs` name the backbone and what made the file."""
     image_root, output = Path(image_root), Path(output)
     total = sum(len(n) for _, n in groups)
     n_keypoints = 0
     with atomic_h5(output, dict(stage="features", num_images=total, **(attrs or {}))) as f:
         for extractor, names in groups:
             extractor = extractor() if callable(extractor) else extractor
-            f.attrs["backbone"] = extractor.name
             for name, features in tqdm(zip(names, _extract_all(extractor, image_root, names)), total=len(names),
                                        desc=f"{extractor.name} features", unit="img"):
                 write_features(f, name, features)
@@ -94,4 +93,4 @@ def extract_adapted(*, dataset: dict, backbone: str, options: dict, device: str,
         return load
 
     groups = [(with_model(c), n) for c, n in names.items()]
-    return extract_groups(groups, ds.image_root, output, dict(attrs, models={c: str(p) for c, p in models.items()}))
+    return extract_groups(groups, ds.image_root, output, dict(attrs, backbone=net.name, models={c: str(p) for c, p in models.items()}))

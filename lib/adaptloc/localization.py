@@ -155,15 +155,24 @@ def write_localization_log(results: list[QueryResult], path, attrs: dict | None 
 
     with atomic_h5(path, dict(stage="localization", **(attrs or {}))) as f:
         for r in results:
-            g = f.create_group(r.name)
             e = r.estimate
-            for key, value in dict(num_matches=r.num_matches, num_correspondences=e.num_correspondences,
-                                   num_inliers=e.num_inliers, seconds=r.seconds, localized=e.pose is not None and r.pose is not None and not r.fallback,
-                                   fallback=r.fallback).items():
-                g.create_dataset(key, data=value)
-            g.create_dataset("inlier_keypoints", data=e.keypoint_indices[e.inlier_mask] if len(e.inlier_mask) else np.zeros(0, np.int64))
-            g.create_dataset("inlier_point3D_ids", data=e.point3D_ids[e.inlier_mask] if len(e.inlier_mask) else np.zeros(0, np.int64))
+            write_query_record(f, r.name, dict(
+                num_matches=r.num_matches, num_correspondences=e.num_correspondences, num_inliers=e.num_inliers,
+                seconds=r.seconds, localized=e.pose is not None and r.pose is not None and not r.fallback, fallback=r.fallback,
+                inlier_keypoints=e.keypoint_indices[e.inlier_mask] if len(e.inlier_mask) else np.zeros(0, np.int64),
+                inlier_point3D_ids=e.point3D_ids[e.inlier_mask] if len(e.inlier_mask) else np.zeros(0, np.int64)))
     return path
+
+
+QUERY_RECORD = ("num_matches", "num_correspondences", "num_inliers", "seconds", "localized", "fallback",
+                "inlier_keypoints", "inlier_point3D_ids")
+
+
+def write_query_record(f, name: str, record: dict) -> None:
+    """One query's group of the localization log, its datasets in QUERY_RECORD's order."""
+    g = f.create_group(name)
+    for key in QUERY_RECORD:
+        g.create_dataset(key, data=record[key])
 
 
 def run_localization(dataset, test_names: list[str], pairs: dict[str, list[str]], features_path, matches_path,

@@ -6,7 +6,10 @@ validated config (workflow/schemas/config.schema.yaml holds the defaults), so no
 has a default of its own.
 
 `dataset` is the adapter's arguments (name, type, root, target_conditions); `splits` are
-roles of the few-shot split (train, val, test) a stage works on.
+roles of the few-shot split (train, val, test) a stage works on. Stages that take a
+`shard` ('i-of-n', None: all) work on that contiguous chunk of their images, pairs or
+queries; the `gather_*` stages join the shards into the unsharded output, byte for byte
+(adaptloc.shards).
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import numpy  # noqa: F401  (before anything imports pycolmap: docs/design.md, "
 from . import logger
 from .datasets import Dataset, load_dataset
 from .io.pairs import read_pairs, write_pairs
+from .shards import chunk, shard_attrs
 from .splits import evaluation_queries, read_split
 
 
@@ -66,7 +70,8 @@ def manifest(*, dataset: dict, part: str, mode: str, output: Path) -> Path:
 
 # Reference side ----------------------------------------------------------------------------
 
-def reference_features(*, dataset: dict, backbone: str, options: dict, device: str, threads: int, output: Path) -> Path:
+def reference_features(*, dataset: dict, backbone: str, options: dict, device: str, threads: int, shard: str | None,
+                       output: Path) -> Path:
     """Features of every reference image (learned backbone or SIFT)."""
     _torch_threads(threads)
     from .backbones import build_extractor
@@ -74,8 +79,9 @@ def reference_features(*, dataset: dict, backbone: str, options: dict, device: s
 
     ds = load_dataset(**dataset)
     extractor = build_extractor(backbone, options, device, threads)
-    return extract_features(extractor, ds.image_root, [v.name for v in ds.references], output,
-                            attrs=dict(dataset=ds.name, images="references", options=dict(options)))
+    names = chunk([v.name for v in ds.references], shard)
+    return extract_features(extractor, ds.image_root, names, output,
+                            attrs=dict(dataset=ds.name, images="references", options=dict(options)) | shard_attrs(shard, names))
 
 
 def reference_pairs(*, dataset: dict, options: dict, output: Path) -> Path:
@@ -86,15 +92,16 @@ def reference_pairs(*, dataset: dict, options: dict, output: Path) -> Path:
 
 
 def reference_matches(*, features: Path, pairs: Path, backbone: str, min_similarity: float, device: str, threads: int,
-                      output: Path) -> Path:
+                      shard: str | None, output: Path) -> Path:
     """Matches of the reference pairs: SIFT's ratio test for SIFT, mutual nearest neighbours otherwise."""
     _torch_threads(threads)
     from .backbones import resolve_device
     from .matching import match_features
 
-    return match_features(features, read_pairs(pairs), output, method="sift" if backbone == "sift" else "mnn",
+    chosen = chunk(read_pairs(pairs), shard)
+    return match_features(features, chosen, output, method="sift" if backbone == "sift" else "mnn",
                           min_similarity=min_similarity, device=resolve_device(device),
-                          attrs=dict(backbone=backbone, pairs=str(pairs)))
+                          attrs=dict(backbone=backbone, pairs=str(pairs)) | shard_attrs(shard, chosen))
 
 
 def reference_model(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, output: Path) -> Path:
@@ -114,7 +121,8 @@ def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) ->
 
 # Query side shared by every method ----------------------------------------------------------
 
-def query_features(*, dataset: dict, split: Path, backbone: str, options: dict, device: str, threads: int, output: Path) -> Path:
+def query_features(*, dataset: dict, split: Path, backbone: str, options: dict, device: str, threads: int, shard: str | None,
+                   output: Path) -> Path:
     """The starting network's features of every query (train, val and test)."""
     _torch_threads(threads)
     from .backbones import build_extractor
@@ -122,8 +130,10 @@ def query_features(*, dataset: dict, split: Path, backbone: str, options: dict, 
 
     ds = load_dataset(**dataset)
     extractor = build_extractor(backbone, options, device)
-    return extract_features(extractor, ds.image_root, read_split(split).name.tolist(), output,
-                            attrs=dict(dataset=ds.name, images="queries", method="pretrained", options=dict(options)))
+    names = chunk(read_split(split).name.tolist(), shard)
+    return extract_features(extractor, ds.image_root, names, output,
+                            attrs=dict(dataset=ds.name, images="queries", method="pretrained", options=dict(options))
+                            | shard_attrs(shard, names))
 
 
 def retrieval_pairs(*, dataset: dict, split: Path, queries: Path, db: Path, vocabulary: Path, options: dict, output: Path) -> Path:
@@ -145,7 +155,7 @@ def retrieval_pairs(*, dataset: dict, split: Path, queries: Path, db: Path, voca
 
 
 def query_matches(*, queries: Path, db: Path, pairs: Path, split: Path, splits: list[str], num_pairs: int,
-                  min_similarity: float, device: str, method: str, threads: int, output: Path) -> Path:
+                  min_similarity: float, device: str, method: str, threads: int, shard: str | None, output: Path) -> Path:
     """Mutual-nearest-neighbour matches of the queries in the roles `splits` to their top
     `num_pairs` retrieved reference images."""
     _torch_threads(threads)
@@ -153,9 +163,9 @@ def query_matches(*, queries: Path, db: Path, pairs: Path, split: Path, splits: 
     from .matching import match_features
     from .pairs import top_pairs
 
-    chosen = top_pairs(read_pairs(pairs), set(_names_in(split, splits)), num_pairs)
+    chosen = chunk(top_pairs(read_pairs(pairs), set(_names_in(split, splits)), num_pairs), shard)
     return match_features(queries, chosen, output, method="mnn", min_similarity=min_similarity, device=resolve_device(device),
-                          features_path1=db, attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs))
+                          features_path1=db, attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs) | shard_attrs(shard, chosen))
 
 
 # Registration of the few-shot images ---------------------------------------------------------
@@ -171,7 +181,8 @@ def registration_features(*, dataset: dict, split: Path, options: dict, threads:
                             attrs=dict(dataset=ds.name, images="registration (train, val)", options=dict(options)))
 
 
-def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int, threads: int, output: Path) -> Path:
+def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int, threads: int, shard: str | None,
+                         output: Path) -> Path:
     """SIFT matches of the few-shot images to their retrieved reference images."""
     _torch_threads(threads)
     from .io.h5 import list_groups, open_h5
@@ -180,8 +191,9 @@ def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int
 
     with open_h5(queries) as f:
         names = set(list_groups(f))
-    return match_features(queries, top_pairs(read_pairs(pairs), names, num_pairs), output, method="sift",
-                          features_path1=db, attrs=dict(pairs=str(pairs), num_pairs=num_pairs))
+    chosen = chunk(top_pairs(read_pairs(pairs), names, num_pairs), shard)
+    return match_features(queries, chosen, output, method="sift", features_path1=db,
+                          attrs=dict(pairs=str(pairs), num_pairs=num_pairs) | shard_attrs(shard, chosen))
 
 
 def registration(*, dataset: dict, condition: str, split: Path, features: Path, matches: Path, pairs: Path, model: Path,
@@ -222,6 +234,20 @@ def correspondences(*, dataset: dict, condition: str, registration: Path, model:
     return write_correspondences(pairs, targets, output, attrs=dict(dataset=ds.name, condition=condition, options=options))
 
 
+def gather_features(*, parts: list[Path], output: Path) -> Path:
+    """Feature shards (of reference_features, query_features, adapted_query_features) into one file."""
+    from .shards import gather_features as gather
+
+    return gather(parts, output)
+
+
+def gather_matches(*, parts: list[Path], output: Path) -> Path:
+    """Match shards (of reference_matches, query_matches, registration_matches) into one file."""
+    from .shards import gather_matches as gather
+
+    return gather(parts, output)
+
+
 # Adaptation ----------------------------------------------------------------------------------
 
 def loss_statistics(*, dataset: dict, backbone: str, backbone_options: dict, options: dict, device: str,
@@ -248,32 +274,43 @@ def adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict,
 
 
 def adapted_query_features(*, dataset: dict, split: Path, splits: list[str], backbone: str, options: dict, device: str,
-                           models: list[Path], method: str, threads: int, output: Path) -> Path:
+                           models: list[Path], method: str, threads: int, shard: str | None, output: Path) -> Path:
     """Features of the queries in the roles `splits`, each condition's with the model
     adapted for it (`models`: one per target condition, in config order)."""
     _torch_threads(threads)
     from .features import extract_adapted
 
-    test_names = evaluation_queries(read_split(split), splits)
-    return extract_adapted(dataset=dataset, backbone=backbone, options=options, device=device, names=test_names,
+    mine = chunk([(c, n) for c, names in evaluation_queries(read_split(split), splits).items() for n in names], shard)
+    by_condition: dict[str, list[str]] = {}
+    for c, n in mine:
+        by_condition.setdefault(c, []).append(n)
+    return extract_adapted(dataset=dataset, backbone=backbone, options=options, device=device, names=by_condition,
                            models=dict(zip(dataset["target_conditions"], models)), output=output,
-                           attrs=dict(dataset=dataset["name"], images=" and ".join(splits), method=method, options=dict(options)))
+                           attrs=dict(dataset=dataset["name"], images=" and ".join(splits), method=method, options=dict(options))
+                           | shard_attrs(shard, [n for _, n in mine]))
 
 
 # Localization and evaluation -----------------------------------------------------------------
 
 def localize(*, dataset: dict, method: str, split: Path, splits: list[str], features: Path, matches: Path, pairs: Path,
-             db: Path, model: Path, options: dict, poses: Path, log: Path) -> Path:
+             db: Path, model: Path, options: dict, shard: str | None, poses: Path, log: Path) -> Path:
     """Poses of the queries in the roles `splits` against the fixed map (submission file
     `poses`, per-query log `log`)."""
     from .localization import run_localization
     from .pairs import pairs_by_query
 
     ds = load_dataset(**dataset)
-    run_localization(ds, _names_in(split, splits), pairs_by_query(read_pairs(pairs), options["num_pairs"]),
-                     features, matches, db, model, options, poses, log,
-                     attrs=dict(dataset=ds.name, method=method, options=options))
+    names = chunk(_names_in(split, splits), shard)
+    run_localization(ds, names, pairs_by_query(read_pairs(pairs), options["num_pairs"]), features, matches, db, model,
+                     options, poses, log, attrs=dict(dataset=ds.name, method=method, options=options) | shard_attrs(shard, names))
     return Path(poses)
+
+
+def gather_localization(*, poses_parts: list[Path], log_parts: list[Path], poses: Path, log: Path) -> Path:
+    """Localization shards into one submission file and one log."""
+    from .shards import gather_localization as gather
+
+    return gather(list(zip(poses_parts, log_parts)), poses, log)
 
 
 def evaluate(*, dataset: dict, method: str, split: Path, splits: list[str], poses: Path, thresholds: list, recall: Path,

@@ -19,6 +19,11 @@ keep-going: true
 latency-wait: 60
 printshellcmds: true
 show-failed-logs: true
+# Extraction, matching and localization as this many jobs each (config `shards`), joined
+# by a gather job into the same files: the cluster's width is used (snakemake
+# --config shards=N overrides it).
+config:
+  - shards=8
 
 # SLURM's own logs go to .snakemake/slurm_logs/rule_<name>/ (kept for failed jobs).
 # Status queries: sacct where the cluster has an accounting database (the default);
@@ -60,6 +65,21 @@ set-threads:
   validation_matches: 4
   localize: 2
   localize_validation: 2
+  # the shards of a stage (config shards > 1) and their gathers
+  reference_features_shard: 8
+  pretrained_query_features_shard: 8
+  adapted_query_features_shard: 8
+  reference_matches_shard: 8
+  registration_matches_shard: 4
+  query_matches_shard: 8
+  localize_shard: 2
+  gather_reference_features: 1
+  gather_pretrained_query_features: 1
+  gather_adapted_query_features: 1
+  gather_reference_matches: 1
+  gather_registration_matches: 1
+  gather_query_matches: 1
+  gather_localize: 1
   evaluate: 1
   evaluate_validation: 1
   recall_table: 1
@@ -144,6 +164,48 @@ set-resources:
   localize:                    # PnP + RANSAC per query against the map
     mem_mb: 32000
     runtime: 480
+  reference_features_shard:    # one shard of the reference images: 1/shards of the time above
+    mem_mb: 16000
+    runtime: 240
+  pretrained_query_features_shard:
+    mem_mb: 16000
+    runtime: 60
+  adapted_query_features_shard:
+    mem_mb: 16000
+    runtime: 60
+  reference_matches_shard:
+    mem_mb: 16000
+    runtime: 240
+  registration_matches_shard:
+    mem_mb: 8000
+    runtime: 60
+  query_matches_shard:
+    mem_mb: 16000
+    runtime: 120
+  localize_shard:              # loads the map: its memory does not shrink with the shard
+    mem_mb: 32000
+    runtime: 120
+  gather_reference_features:   # reads the shards and writes one file, a group at a time
+    mem_mb: 4000
+    runtime: 120
+  gather_pretrained_query_features:
+    mem_mb: 4000
+    runtime: 60
+  gather_adapted_query_features:
+    mem_mb: 4000
+    runtime: 60
+  gather_reference_matches:
+    mem_mb: 4000
+    runtime: 120
+  gather_registration_matches:
+    mem_mb: 4000
+    runtime: 60
+  gather_query_matches:
+    mem_mb: 4000
+    runtime: 60
+  gather_localize:
+    mem_mb: 4000
+    runtime: 30
   evaluate:
     mem_mb: 4000
     runtime: 30

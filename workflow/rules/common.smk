@@ -4,9 +4,11 @@ from pathlib import Path
 
 from adaptloc import methods as method_options
 from adaptloc.datasets.manifest import fingerprint
+from adaptloc.shards import shard_names
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
 
 DATASETS = config["datasets"]
+SHARDS = config["shards"]
 SYNTHETIC_DATASETS = [d for d, c in DATASETS.items() if c["type"] == "synthetic"]
 # What `snakemake` with no target builds: the embedded datasets, which need no download.
 DEMO_DATASETS = SYNTHETIC_DATASETS[:1]
@@ -28,6 +30,7 @@ wildcard_constraints:
     sweep="|".join(SWEEPS),
     shots=r"\d+",
     part="reference|queries",
+    shard=r"\d+-of-\d+",
     statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups})) or "no-statistics",
 
 

@@ -8,6 +8,14 @@ properties:
     type: string
     enum: [auto, cpu, cuda]
     default: auto
+  shards:
+    description: >-
+      jobs each of feature extraction, matching (reference, registration, query) and
+      localization is split into, for a cluster; a gather job joins the shards into the same
+      bytes as one job writes (1 = no sharding)
+    type: integer
+    minimum: 1
+    default: 1
   manifest:
     description: >-
       what makes a changed dataset file rerun the stages that read it (results/{name}/manifest/):

@@ -6,4 +6,4 @@ p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
     adapted_query_features(dataset=p.dataset, split=i.split, splits=p.splits, backbone=p.backbone, options=p.options,
                            device=p.device, models=list(i.models), method=snakemake.wildcards.trained, threads=snakemake.threads,
-                           output=o[0])
+                           shard=snakemake.wildcards.get("shard"), output=o[0])

@@ -5,4 +5,4 @@ from adaptloc.stages import query_features
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
     query_features(dataset=p.dataset, split=i.split, backbone=p.backbone, options=p.options, device=p.device,
-                   threads=snakemake.threads, output=o[0])
+                   threads=snakemake.threads, shard=snakemake.wildcards.get("shard"), output=o[0])

@@ -5,4 +5,4 @@ from adaptloc.stages import reference_features
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
     reference_features(dataset=p.dataset, backbone=snakemake.wildcards.backbone, options=p.options, device=p.device,
-                       threads=snakemake.threads, output=o[0])
+                       threads=snakemake.threads, shard=snakemake.wildcards.get("shard"), output=o[0])

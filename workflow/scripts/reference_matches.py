@@ -5,4 +5,5 @@ from adaptloc.stages import reference_matches
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
     reference_matches(features=i.features, pairs=i.pairs, backbone=snakemake.wildcards.backbone,
-                      min_similarity=p.min_similarity, device=p.device, threads=snakemake.threads, output=o[0])
+                      min_similarity=p.min_similarity, device=p.device, threads=snakemake.threads,
+                      shard=snakemake.wildcards.get("shard"), output=o[0])

@@ -5,4 +5,4 @@ from adaptloc.stages import registration_matches
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
     registration_matches(queries=i.queries, db=i.db, pairs=i.pairs, num_pairs=p.num_pairs, threads=snakemake.threads,
-                         output=o[0])
+                         shard=snakemake.wildcards.get("shard"), output=o[0])

@@ -53,9 +53,11 @@ def atomic_h5(path: Path | str, attrs: dict | None = None):
 
 
 def set_attrs(obj, attrs: dict) -> None:
-    """Scalars and strings as attributes; anything else (lists, dicts) as JSON strings."""
+    """Scalars and strings as attributes; anything else (lists, dicts) as JSON strings.
+    Written in name order, so equal attributes give equal bytes however they were gathered
+    (a sharded stage's gather writes them from a shard's file)."""
     obj.attrs["adaptloc_version"] = __version__
-    for key, value in attrs.items():
+    for key, value in sorted(attrs.items()):
         if isinstance(value, (str, int, float, bool, np.integer, np.floating)):
             obj.attrs[key] = value
         else:
