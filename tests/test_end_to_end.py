@@ -137,6 +137,7 @@ def test_sharded_stages_write_the_same_bytes(run, tmp_path):
     assert not list(results.glob("shards/**/*.h5")), "shard files are temporary"
     for t in targets[:-1]:
         assert (results / t).read_bytes() == (work / "results" / "tiny" / t).read_bytes(), t
+
     def datasets(path):
         out = {}
         with h5py.File(path) as f:
