@@ -1,7 +1,9 @@
 """One entry per pipeline stage, all of one shape (as hloc's `main`): keyword-only options
 and paths in, the stage's outputs written, the main output's path returned. Each is a short
-composition of the library's modules; the rule of the same name in workflow/rules/ names
-its files and workflow/scripts/{stage}.py calls it. Every option comes resolved from the
+composition of the library's modules. The rule that runs it names its files (in
+workflow/rules/; it has the stage's name but for `sfm` -> `reference_model`,
+`generate_{name}` -> `generate_dataset` and the `gather_*` rules of the sharded stages) and
+its script in workflow/scripts/ is the one call to it. Every option comes resolved from the
 validated config (workflow/schemas/config.schema.yaml holds the defaults), so nothing here
 has a default of its own.
 

@@ -28,8 +28,8 @@ from tqdm import tqdm
 from . import logger
 from .backbones.base import Backbone
 from .correspondences import PairCorrespondences
-from .io.files import atomic_write
 from .io.checkpoints import CheckpointFileError, load_checkpoint
+from .io.files import atomic_write
 from .io.h5 import REBUILD, open_h5
 from .io.images import read_image
 from .losses import LOSSES, auto_weight, cd_sos_loss, corres_loss, softmatch_loss, vw_coral_loss
