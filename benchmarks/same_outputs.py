@@ -3,8 +3,9 @@
 Compares every file of A with the file of the same path in B: byte for byte; HDF5 files
 also dataset by dataset and attribute by attribute, so that a file whose data are equal
 but whose provenance attributes differ (a new attribute, a renamed path) is told apart from
-one whose data changed. model.pt files are compared tensor by tensor. Logs, Snakemake's
-own files and figures (PNG metadata) are skipped.
+one whose data changed. model.pt files are compared tensor by tensor. Wall-clock timings
+(the localization log's `seconds`, the training log's `wall_time_s`) are not data; logs,
+Snakemake's own files and figures (PNG metadata) are skipped.
 
     python benchmarks/same_outputs.py results/demo /elsewhere/results/demo
 """
@@ -17,6 +18,7 @@ import numpy as np
 
 SKIP_SUFFIXES = (".log", ".png")
 SKIP_PARTS = ("logs", ".snakemake")
+TIMINGS = ("seconds", "wall_time_s")
 
 
 def h5_items(path: Path) -> tuple[dict, dict]:
@@ -41,7 +43,8 @@ def same_value(a, b) -> bool:
 def compare_h5(a: Path, b: Path) -> tuple[list[str], list[str]]:
     """(data differences, attribute differences)."""
     (da, aa), (db, ab) = h5_items(a), h5_items(b)
-    data = [f"{k}: only in one" for k in set(da) ^ set(db)] + [k for k in set(da) & set(db) if not same_value(da[k], db[k])]
+    data = [f"{k}: only in one" for k in set(da) ^ set(db)]
+    data += [k for k in set(da) & set(db) if k.split("/")[-1] not in TIMINGS and not same_value(da[k], db[k])]
     attrs = []
     for k in set(aa) | set(ab):
         x, y = aa.get(k, {}), ab.get(k, {})
@@ -53,8 +56,17 @@ def compare_model(a: Path, b: Path) -> list[str]:
     import torch
 
     x, y = torch.load(a, weights_only=True), torch.load(b, weights_only=True)
-    sa, sb = x["state_dict"], y["state_dict"]
-    return [k for k in set(sa) | set(sb) if k not in sa or k not in sb or not torch.equal(sa[k], sb[k])]
+    sa, sb = x.pop("state_dict"), y.pop("state_dict")
+    tensors = [k for k in set(sa) | set(sb) if k not in sa or k not in sb or not torch.equal(sa[k], sb[k])]
+    return tensors, sorted(k for k in set(x) | set(y) if x.get(k) != y.get(k))
+
+
+def compare_csv_without_timings(a: Path, b: Path) -> bool:
+    import pandas as pd
+
+    x, y = pd.read_csv(a), pd.read_csv(b)
+    drop = [c for c in TIMINGS if c in x.columns]
+    return x.drop(columns=drop).equals(y.drop(columns=[c for c in TIMINGS if c in y.columns]))
 
 
 def main():
@@ -73,10 +85,12 @@ def main():
             identical.append(str(rel))
         elif a.suffix == ".h5":
             data, attrs = compare_h5(a, b)
-            (different if data else provenance).append(f"{rel}: " + ", ".join(data or attrs)[:300])
+            (different if data else provenance).append(f"{rel}: " + (", ".join(data or attrs)[:300] or "the same but for timings"))
         elif a.name == "model.pt":
-            tensors = compare_model(a, b)
-            (different if tensors else provenance).append(f"{rel}: " + (", ".join(tensors) or "same weights, other metadata"))
+            tensors, meta = compare_model(a, b)
+            (different if tensors else provenance).append(f"{rel}: " + (", ".join(tensors) or f"same weights; metadata {meta}"))
+        elif a.suffix == ".csv" and compare_csv_without_timings(a, b):
+            provenance.append(f"{rel}: the same but for wall-clock timings")
         else:
             different.append(str(rel))
     print(f"{len(files)} files: {len(identical)} byte-identical, {len(provenance)} equal data with other provenance, "
