@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 
-BACKBONE_SECTIONS = ("xfeat", "d2net")
+BACKBONE_SECTIONS = ("xfeat", "d2net", "disk")
 # What the loss statistics do not depend on: they are measured once under the starting
 # network, on the training images, with the backbone's own seed.
 NOT_IN_STATISTICS = ("lr", "steps", "seed", "val_every", "patience", "select_by", "weighting", "match_threshold")

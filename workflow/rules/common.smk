@@ -20,7 +20,7 @@ STATISTICS = {d: method_options.statistics_specs(config["training"], c["backbone
 
 wildcard_constraints:
     dataset="|".join(DATASETS),
-    backbone="xfeat|d2net|sift",
+    backbone="xfeat|d2net|disk|sift",
     condition="[^/]+",
     method="|".join(map(re.escape, METHODS)) or "no-method",
     trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
