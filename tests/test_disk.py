@@ -83,3 +83,132 @@ def test_only_the_last_convolution_is_trained(backbone, image):
     backbone.zero_grad()
     backbone.train()
     assert not any(m.training for m in backbone.modules())
+
+
+# -- the sparse head ----------------------------------------------------------------------
+
+def _dense_conv(backbone, trunk):
+    """The last convolution over the whole map, as kornia runs it (cropped to the input)."""
+    conv = backbone.last_conv
+    W, H = trunk.size
+    return torch.nn.functional.conv2d(trunk.features.permute(0, 3, 1, 2), conv.weight, conv.bias)[..., :H, :W]
+
+
+@pytest.fixture(scope="module")
+def trunk(backbone, image):
+    x, _ = backbone.preprocess(image)
+    with torch.no_grad():
+        return backbone.trunk(x)
+
+
+def test_sparse_head_equals_the_convolution_with_its_gradient(backbone, trunk):
+    W, H = trunk.size
+    g = torch.Generator().manual_seed(0)
+    x = torch.cat([torch.randint(0, W, (300,), generator=g), torch.tensor([0, W - 1, 0, W - 1])])
+    y = torch.cat([torch.randint(0, H, (300,), generator=g), torch.tensor([0, 0, H - 1, H - 1])])  # borders too
+    weights = torch.randn(len(x), 129, generator=g)
+    params = backbone.trainable_parameters()
+
+    sparse = backbone.sparse_head(trunk, x, y)
+    grad_sparse = torch.autograd.grad((sparse * weights).sum(), params)
+    dense = _dense_conv(backbone, trunk)[0][:, y, x].T
+    grad_dense = torch.autograd.grad((dense * weights).sum(), params)
+
+    scale = float(dense.detach().abs().max())
+    torch.testing.assert_close(sparse, dense, rtol=0, atol=1e-5 * scale)
+    for a, b in zip(grad_sparse, grad_dense):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-5 * float(b.abs().max()))
+
+
+def test_lazy_maps_equal_the_sparse_head(backbone, trunk):
+    dense = backbone.head(trunk)
+    xy = backbone.grid_positions(dense)
+    h, w = dense.descriptors.shape[-2:]
+    assert len(xy) == h * w and xy[1, 0] - xy[0, 0] == backbone.stride  # row-major grid
+    desc, scores = backbone.sample(dense, xy)
+    torch.testing.assert_close(dense.descriptors[0].reshape(128, -1).T, desc.detach(), rtol=0, atol=2e-5)
+    index = torch.tensor([0, 5, len(xy) - 1])
+    torch.testing.assert_close(backbone.negative_descriptors(dense, index), desc[index])
+    assert backbone.negative_descriptors(dense, index).requires_grad
+    full = _dense_conv(backbone, trunk).detach()
+    torch.testing.assert_close(dense.heatmap, full[:, 128:], rtol=0, atol=1e-5 * float(full[:, 128:].abs().max()))
+    torch.testing.assert_close(dense.scores, torch.relu(dense.heatmap))
+
+
+class DenseReference:
+    """The same network with the last convolution evaluated densely, with gradient, by
+    the convolution itself: what training computed before the sparse head."""
+
+    def __init__(self, backbone):
+        import copy
+
+        self.net = copy.deepcopy(backbone)
+        self.stride = backbone.stride
+
+    def __getattr__(self, name):
+        return getattr(self.net, name)
+
+    def head(self, trunk):
+        from adaptloc.backbones.base import DenseOutput
+
+        full = _dense_conv(self.net, trunk)
+        desc = torch.nn.functional.normalize(full[:, :128], dim=1)
+        o, s = self.stride // 2, self.stride
+        return DenseOutput(descriptors=desc[..., o::s, o::s], scores=torch.relu(full[:, 128:]), input_size=trunk.size,
+                           extras=dict(heatmap=full[:, 128:].detach(), desc=desc))
+
+    def detect(self, dense, max_keypoints):
+        from kornia.feature.disk.detector import heatmap_to_keypoints
+
+        found = heatmap_to_keypoints(dense.extras["heatmap"], n=max_keypoints, window_size=self.net.window_size,
+                                     score_threshold=self.net.score_threshold)
+        return [(k.xys.float(), k.detection_logp) for k in found]
+
+    def sample(self, dense, keypoints, batch_index=0):
+        W, H = dense.input_size
+        xy = torch.floor(keypoints + 0.5).long()
+        x, y = xy[:, 0].clamp(0, W - 1), xy[:, 1].clamp(0, H - 1)
+        return dense.extras["desc"][batch_index][:, y, x].T, dense.scores[batch_index, 0, y, x]
+
+    def negative_descriptors(self, dense, index, batch_index=0):
+        from adaptloc.backbones.base import Backbone
+
+        return Backbone.negative_descriptors(self, dense, index, batch_index)
+
+    def trainable_parameters(self):
+        return self.net.trainable_parameters()
+
+
+def test_training_losses_and_gradients_equal_the_dense_head(backbone, trunk):
+    """batch_losses with the sparse head equals batch_losses with the dense convolution:
+    every loss and its gradient on the last convolution."""
+    from types import SimpleNamespace
+
+    from adaptloc import methods
+    from adaptloc.losses import LOSSES
+    from adaptloc.training import Pair, TrainingOptions, batch_losses
+
+    W, H = trunk.size
+    g = torch.Generator().manual_seed(1)
+    n, k = 160, 400
+    ref_desc = torch.nn.functional.normalize(torch.randn(k, 128, generator=g), dim=1)
+    ref_xy = torch.rand(k, 2, generator=g) * torch.tensor([W - 1.0, H - 1.0])
+    index = torch.randperm(k, generator=g)[:n]
+    pair = Pair("t", ref_desc[index], torch.rand(n, generator=g) + 0.5, ref_xy[index],
+                torch.rand(n, 2, generator=g) * torch.tensor([W - 1.0, H - 1.0]), torch.randint(0, 4, (n,), generator=g),
+                ref_desc, ref_xy, index)
+    options = methods.training_options(PIPELINE["training"], "disk", {}, 0)
+    opts = TrainingOptions.from_options(options, PIPELINE["backbones"]["disk"]["max_keypoints"])
+    cache = SimpleNamespace(trunks={"t": trunk})
+    reference = DenseReference(backbone)
+    results = []
+    for net in (backbone, reference):
+        losses = batch_losses(net, [pair, pair], cache, opts, set(LOSSES))
+        grads = torch.autograd.grad(sum(losses.values()), net.trainable_parameters())
+        results.append((losses, grads))
+    (ours, grad_ours), (dense, grad_dense) = results
+    assert set(ours) == set(LOSSES) and all(float(v.detach()) > 0 for v in ours.values())
+    for name in LOSSES:
+        torch.testing.assert_close(ours[name], dense[name], rtol=1e-4, atol=1e-7)
+    for a, b in zip(grad_ours, grad_dense):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-4 * float(b.abs().max()))

@@ -8,6 +8,7 @@ All functions work on any device and float dtype; positions are pixels (x, y).
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import torch
 
@@ -102,6 +103,7 @@ def corres_loss(
     neg_src_desc: torch.Tensor | None = None,
     neg_src_pos: torch.Tensor | None = None,
     neg_tgt_grid: tuple[int, int] | None = None,
+    neg_tgt_gather: Callable[[torch.Tensor], torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """D2-Net's detection-score-weighted triplet margin ranking loss (scalar).
 
@@ -116,7 +118,8 @@ def corres_loss(
     neg_tgt_pos M×2 (candidate negatives in the target image, e.g. the dense map at its
     cell centres). A candidate with max(|dx|, |dy|) <= safe_radius (pixels) of the positive
     is not a negative. neg_tgt_grid=(h, w) when neg_tgt_pos is a row-major h×w grid of
-    cells (faster, same result).
+    cells (faster, same result). neg_tgt_gather(idx) gives the descriptors of candidates
+    idx with gradient, for candidates computed without it (default: neg_tgt_desc's rows).
 
     negatives="target": n_i as above (the paper). negatives="both": D2-Net's min(n1, n2),
     also taking the min over source candidates neg_src_desc K×D at neg_src_pos K×2 outside
@@ -139,7 +142,8 @@ def corres_loss(
     idx, valid = _hardest_negatives(src_desc, tgt_pos, neg_tgt_desc, neg_tgt_pos, safe_radius, neg_tgt_grid)
     # index_select, not neg_tgt_desc[idx]: the backward of advanced indexing accumulates
     # repeated indices in a thread-dependent order (training would not be reproducible).
-    negative = 2 - 2 * (src_desc * neg_tgt_desc.index_select(0, idx)).sum(-1) if len(neg_tgt_desc) else positive.new_full(positive.shape, math.inf)
+    gather = neg_tgt_gather or (lambda i: neg_tgt_desc.index_select(0, i))
+    negative = 2 - 2 * (src_desc * gather(idx)).sum(-1) if len(neg_tgt_desc) else positive.new_full(positive.shape, math.inf)
     negative = torch.where(valid, negative, torch.full_like(negative, math.inf))
     if negatives == "both":
         idx_s, valid_s = _hardest_negatives(tgt_desc, src_pos, neg_src_desc, neg_src_pos, safe_radius)

@@ -190,7 +190,7 @@ def batch_losses(backbone: Backbone, batch: list[Pair], cache: TargetCache, opts
                 src_desc, tgt_desc, src_w, tgt_w, p.tgt_xy[keep], neg_desc, backbone.grid_positions(d),
                 opts.safe_radius, opts.margin, opts.negatives,
                 src_pos=p.src_xy[keep] if both else None, neg_src_desc=p.ref_desc if both else None, neg_src_pos=p.ref_xy if both else None,
-                neg_tgt_grid=tuple(d.descriptors.shape[-2:])))
+                neg_tgt_grid=tuple(d.descriptors.shape[-2:]), neg_tgt_gather=lambda idx, d=d: backbone.negative_descriptors(d, idx)))
         if "softmatch" in names:
             if p.target not in detected:  # a batch holds several pairs of one target: detect once
                 with torch.no_grad():

@@ -78,6 +78,13 @@ class Backbone(nn.Module, ABC):
         row-major as the map flattens, in the convention of `sample`: the candidates of
         hardest-negative mining."""
 
+    def negative_descriptors(self, dense: DenseOutput, index: torch.Tensor, batch_index: int = 0) -> torch.Tensor:
+        """Descriptors (len(index)×D) of the cells `index` of `dense.descriptors` (row-major,
+        as `grid_positions`), with gradient: the chosen hardest negatives. A backbone whose
+        dense maps carry no gradient (DISK's sparse head) re-evaluates them here."""
+        d = dense.descriptors[batch_index]
+        return d.reshape(d.shape[0], -1).T.index_select(0, index)
+
     @abstractmethod
     def trainable_module(self) -> nn.Module:
         """The named part adaptation updates (everything else stays frozen)."""
