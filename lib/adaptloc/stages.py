@@ -137,16 +137,16 @@ def retrieval_pairs(*, dataset: dict, split: Path, queries: Path, db: Path, voca
 
 
 def query_matches(*, queries: Path, db: Path, pairs: Path, split: Path, splits: list[str], num_pairs: int,
-                  min_similarity: float, device: str, method: str, threads: int, output: Path) -> Path:
-    """Mutual-nearest-neighbour matches of the queries in the roles `splits` to their top
-    `num_pairs` retrieved reference images."""
+                  min_similarity: float, device: str, method: str, matcher: str, threads: int, output: Path) -> Path:
+    """Matches (`matcher`: mnn or lightglue) of the queries in the roles `splits` to their
+    top `num_pairs` retrieved reference images."""
     _torch_threads(threads)
     from .backbones import resolve_device
     from .matching import match_features
     from .pairs import top_pairs
 
     chosen = top_pairs(read_pairs(pairs), set(_names_in(split, splits)), num_pairs)
-    return match_features(queries, chosen, output, method="mnn", min_similarity=min_similarity, device=resolve_device(device),
+    return match_features(queries, chosen, output, method=matcher, min_similarity=min_similarity, device=resolve_device(device),
                           features_path1=db, attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs))
 
 

@@ -36,6 +36,7 @@ rule query_matches:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        matcher=config["matching"]["method"],
         device=config["device"],
         splits=["test"],
         method=lambda w: w.method,
@@ -102,6 +103,7 @@ use rule query_matches as validation_matches with:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        matcher=config["matching"]["method"],
         device=config["device"],
         splits=["val"],
         method=lambda w: w.method,

@@ -95,6 +95,7 @@ rule registration_learned_matches:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        matcher=config["matching"]["method"],
         device=config["device"],
         splits=["train", "val"],
         method="pretrained",

@@ -5,4 +5,4 @@ from adaptloc.stages import query_matches
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
     query_matches(queries=i.queries, db=i.db, pairs=i.pairs, split=i.split, splits=p.splits, num_pairs=p.num_pairs,
-                  min_similarity=p.min_similarity, device=p.device, method=p.method, threads=snakemake.threads, output=o[0])
+                  min_similarity=p.min_similarity, device=p.device, method=p.method, matcher=p.matcher, threads=snakemake.threads, output=o[0])
