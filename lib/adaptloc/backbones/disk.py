@@ -23,9 +23,10 @@ W · patch(x, y) + b, with patch the 80×5×5 window of the trunk map around the
 N pixels cost one (N × 2000) · (2000 × 129) product (`sparse_head`), exactly the
 convolution at those pixels (to float rounding) with exactly its gradient. Dense maps are
 computed on first read and without gradient (`DiskDense`): the heatmap (one channel of
-the convolution: what detection needs) and the candidate hardest negatives on a grid of
-stride `negative_stride` (128 channels: what the correspondence loss searches; the chosen
-negatives are re-evaluated sparsely with gradient by `negative_descriptors`).
+the convolution, dense: what detection needs) and the candidate hardest negatives on a
+grid of stride `negative_stride` (the sparse head at the grid's pixels: what the
+correspondence loss searches; the chosen negatives are re-evaluated with gradient by
+`negative_descriptors`).
 
 Scores: DISK's heatmap is an unbounded logit. Extraction stores it as kornia returns it
 (`score_threshold` >= 0 keeps it positive at every keypoint); `sample` returns
@@ -254,15 +255,19 @@ class DiskBackbone(Backbone):
         offset = self.stride // 2
         return range(offset, W, self.stride), range(offset, H, self.stride)
 
-    def grid_descriptors(self, trunk: DiskTrunk) -> torch.Tensor:
-        """B×128×h×w L2-normalised descriptors at the grid of `grid_positions` (the last
-        convolution's descriptor channels with stride `negative_stride`)."""
-        conv = self.last_conv
+    def grid_descriptors(self, trunk: DiskTrunk, chunk: int = 8192) -> torch.Tensor:
+        """B×128×h×w L2-normalised descriptors at the grid of `grid_positions`: the sparse
+        head there, `chunk` pixels at a time (a product runs at several times the rate of
+        the strided convolution, measured 10 vs 43 ms at 320×240 with stride 8)."""
         xs, ys = self._grid(trunk.size)
-        o = self.stride // 2
-        out = F.conv2d(trunk.features.permute(0, 3, 1, 2)[..., o:, o:], conv.weight[:DESCRIPTOR_DIM],
-                       conv.bias[:DESCRIPTOR_DIM], stride=self.stride)
-        return F.normalize(out[..., : len(ys), : len(xs)], dim=1)
+        gy, gx = torch.meshgrid(torch.as_tensor(ys), torch.as_tensor(xs), indexing="ij")
+        gx, gy = gx.reshape(-1).to(self.device), gy.reshape(-1).to(self.device)
+        maps = []
+        for b in range(len(trunk.features)):
+            out = torch.cat([self.sparse_head(trunk, gx[i : i + chunk], gy[i : i + chunk], b)[:, :DESCRIPTOR_DIM]
+                             for i in range(0, len(gx), chunk)])
+            maps.append(F.normalize(out, dim=-1).T.reshape(DESCRIPTOR_DIM, len(ys), len(xs)))
+        return torch.stack(maps)
 
     def grid_positions(self, dense: DenseOutput) -> torch.Tensor:
         """Pixels (o + s·j, o + s·i), s = negative_stride, o = s // 2, row-major."""
