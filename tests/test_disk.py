@@ -62,6 +62,12 @@ def test_extraction_equals_kornia_disk_forward(backbone, kornia_disk, image, opt
     assert ours.descriptors.shape == (n, 128) and ours.image_size == (330, 250)
 
 
+def test_an_image_without_keypoints(options, image):
+    strict = build_backbone("disk", options | {"score_threshold": 1e6}, "cpu")  # no logit is that high
+    features = strict.extract(image[:64, :96], 100)
+    assert features.keypoints.shape == (0, 2) and features.descriptors.shape == (0, 128) and features.scores.shape == (0,)
+
+
 def test_max_edge_shrinks_the_input(options):
     small = build_backbone("disk", options | {"max_edge": 160}, "cpu")
     image = np.zeros((250, 330, 3), np.uint8)

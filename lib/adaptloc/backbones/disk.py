@@ -189,7 +189,7 @@ class DiskBackbone(Backbone):
 
     def preprocess(self, image: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
         """H×W×3 (or H×W) uint8 RGB -> (1×3×H'×W' RGB in [0, 1], (sx, sy) = (W/W', H/H')).
-        An image whose longer edge exceeds `max_edge` is shrunk to it (PIL bilinear, each
+        An image whose longer edge exceeds `max_edge` is shrunk to it (PIL bilinear, the
         other side floored), as D2-Net's max_edge; the padding to multiples of 16 is the trunk's."""
         if image.ndim == 2:
             image = np.repeat(image[:, :, None], 3, axis=2)
@@ -239,7 +239,7 @@ class DiskBackbone(Backbone):
         s0, s1, _ = f.stride()
         # patch(x, y)[ky] = f[y + ky, x : x + 5, :], 5·C contiguous values per row.
         windows = f.as_strided((rows - KERNEL + 1, cols - KERNEL + 1, KERNEL, KERNEL * channels), (s0, s1, s0, 1))
-        patches = windows[y, x].reshape(len(x), -1)
+        patches = windows[y, x].reshape(len(x), KERNEL * KERNEL * channels)
         weight, bias = self._weights()
         return torch.addmm(bias, patches, weight.T)
 
