@@ -21,7 +21,7 @@ step against its floor; writes benchmarks/disk.md.
 Images are skimage's photographs resized to --size (no demo results needed).
 
     python benchmarks/disk.py                 # 320×240
-    python benchmarks/disk.py --size 640x480
+    python benchmarks/disk.py --size 640x480 --output benchmarks/disk_640x480.md
 """
 import argparse
 import os
