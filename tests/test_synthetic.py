@@ -252,7 +252,7 @@ def test_schema_file_matches_the_options():
 
 def test_script_runs_like_snakemake(tmp_path):
     out = tmp_path / "demo"
-    snakemake = SimpleNamespace(params=SimpleNamespace(options={**SMALL, "workers": None}), output=[str(out)],
+    snakemake = SimpleNamespace(input=[], params=SimpleNamespace(options={**SMALL, "workers": None}), output=[str(out)],
                                 log=[str(tmp_path / "generate.log")], threads=1)
     runpy.run_path(str(REPO / "workflow" / "scripts" / "generate_synthetic.py"), init_globals={"snakemake": snakemake})
     assert (out / "3D-models" / "aachen_v_1_1" / "images.bin").is_file()
