@@ -41,15 +41,17 @@ def same_value(a, b) -> bool:
 
 
 def compare_h5(a: Path, b: Path) -> tuple[list[str], list[str]]:
-    """(data differences, attribute differences)."""
+    """(data differences, attribute differences, whether wall-clock timings differ)."""
     (da, aa), (db, ab) = h5_items(a), h5_items(b)
     data = [f"{k}: only in one" for k in set(da) ^ set(db)]
-    data += [k for k in set(da) & set(db) if k.split("/")[-1] not in TIMINGS and not same_value(da[k], db[k])]
+    changed = [k for k in set(da) & set(db) if not same_value(da[k], db[k])]
+    data += [k for k in changed if k.split("/")[-1] not in TIMINGS]
+    timings = any(k.split("/")[-1] in TIMINGS for k in changed)
     attrs = []
     for k in set(aa) | set(ab):
         x, y = aa.get(k, {}), ab.get(k, {})
         attrs += [f"{k}@{n}" for n in set(x) | set(y) if n not in x or n not in y or not same_value(x[n], y[n])]
-    return sorted(data), sorted(attrs)
+    return sorted(data), sorted(attrs), timings
 
 
 def compare_model(a: Path, b: Path) -> list[str]:
@@ -84,11 +86,13 @@ def main():
         elif a.read_bytes() == b.read_bytes():
             identical.append(str(rel))
         elif a.suffix == ".h5":
-            data, attrs = compare_h5(a, b)
-            (different if data else provenance).append(f"{rel}: " + (", ".join(data or attrs)[:300] or "the same but for timings"))
+            data, attrs, timings = compare_h5(a, b)
+            why = ", ".join(data or attrs)[:300] or ("the same but for timings" if timings else "same data and attributes (layout: attribute order)")
+            (different if data else provenance).append(f"{rel}: {why}")
         elif a.name == "model.pt":
             tensors, meta = compare_model(a, b)
-            (different if tensors else provenance).append(f"{rel}: " + (", ".join(tensors) or f"same weights; metadata {meta}"))
+            why = ", ".join(tensors) or (f"same weights; metadata differs in {meta}" if meta else "same weights and metadata")
+            (different if tensors else provenance).append(f"{rel}: {why}")
         elif a.suffix == ".csv" and compare_csv_without_timings(a, b):
             provenance.append(f"{rel}: the same but for wall-clock timings")
         else:
