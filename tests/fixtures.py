@@ -133,3 +133,22 @@ def tiny_training_setup():
     pair = Pair("night.jpg", desc, torch.from_numpy(source.scores), xy, xy.clone(),
                 torch.zeros(len(xy), dtype=torch.long), desc, xy, torch.arange(len(xy)))
     return backbone, cache, pair
+
+
+def kill_at_marker(child, marker: Path, what: str, timeout: float) -> None:
+    """SIGKILL `child` (a Popen) once it writes `marker` (the point it stops at), failing
+    if it ends or takes longer than `timeout` seconds first."""
+    import signal
+    import time
+
+    try:
+        deadline = time.monotonic() + timeout
+        while not marker.exists():
+            assert child.poll() is None, f"{what} ended (rc {child.returncode}) before reaching its stop"
+            assert time.monotonic() < deadline, f"{what} did not reach its stop"
+            time.sleep(0.05)
+        child.send_signal(signal.SIGKILL)
+    finally:
+        child.kill()
+        child.wait()
+    assert child.returncode == -signal.SIGKILL

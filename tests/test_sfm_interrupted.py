@@ -2,11 +2,8 @@
 the rerun writes the same bytes as an uninterrupted run."""
 import os
 import pickle
-import signal
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import pytest
 
@@ -14,7 +11,7 @@ from adaptloc.matching import match_features
 from adaptloc.pairs import pairs_from_poses
 from adaptloc.sfm import triangulate_model
 
-from .fixtures import pipeline_options, write_point_scene
+from .fixtures import kill_at_marker, pipeline_options, write_point_scene
 
 # The child runs the real triangulate_model and stops at `stage` (announcing it in a file)
 # so that the kill lands at a known point: "database" half-way through filling the COLMAP
@@ -77,17 +74,7 @@ def test_killed_sfm_leaves_nothing_and_reruns_identically(inputs, uninterrupted,
     args.write_bytes(pickle.dumps({**inputs, "output": output}))
     marker = tmp_path / "stopped"
     child = subprocess.Popen([sys.executable, "-c", CHILD, stage, str(marker), str(args)], env=dict(os.environ))
-    try:
-        deadline = time.monotonic() + 120
-        while not marker.exists():
-            assert child.poll() is None, f"the SfM run ended (rc {child.returncode}) before reaching {stage}"
-            assert time.monotonic() < deadline, f"the SfM run did not reach {stage}"
-            time.sleep(0.05)
-        child.send_signal(signal.SIGKILL)
-    finally:
-        child.kill()
-        child.wait()
-    assert child.returncode == -signal.SIGKILL
+    kill_at_marker(child, marker, f"the SfM run ({stage})", timeout=120)
     left = sorted(p.name for p in out_dir.iterdir())
     assert left and "sfm" not in left  # the kill left temporaries, and no half model as the output
 

@@ -2,15 +2,14 @@
 would take for a result or reuse, and the rerun trains the same network, bit for bit, and
 writes the same log as an uninterrupted run."""
 import os
-import signal
 import subprocess
 import sys
-import time
 
 import pandas as pd
 import pytest
 import torch
 
+from .fixtures import kill_at_marker
 from .workflow import PROJECT
 
 # The child trains the tiny known-answer pair (tests/fixtures.py) with the real `train`, on
@@ -87,18 +86,7 @@ def test_killed_training_leaves_no_model_and_reruns_identically(uninterrupted, t
     out = tmp_path / "adaptation"
     out.mkdir()  # as Snakemake makes an output's folder before the job starts
     marker = tmp_path / "stopped"
-    child = run_child(stage, out, marker)
-    try:
-        deadline = time.monotonic() + 300
-        while not marker.exists():
-            assert child.poll() is None, f"training ended (rc {child.returncode}) before reaching {stage}"
-            assert time.monotonic() < deadline, f"training did not reach {stage}"
-            time.sleep(0.05)
-        child.send_signal(signal.SIGKILL)
-    finally:
-        child.kill()
-        child.wait()
-    assert child.returncode == -signal.SIGKILL
+    kill_at_marker(run_child(stage, out, marker), marker, f"training ({stage})", timeout=300)
     left = sorted(p.name for p in out.iterdir())
     assert "model.pt" not in left and "training_log.csv" not in left
     # Mid-training nothing is on disk; killed while saving, only the checkpoint's temporary,
