@@ -51,9 +51,9 @@ def shard_attrs(shard: str | None, items: list) -> dict:
     return {} if shard is None else {ITEMS_ATTR: [list(x) if isinstance(x, tuple) else x for x in items]}
 
 
-def _stage_attrs(f: h5py.File, **override) -> dict:
-    attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items() if k not in (ITEMS_ATTR, "adaptloc_version")}
-    return attrs | override
+def _stage_attrs(f: h5py.File) -> dict:
+    """A shard's root attributes without the shard's own (set_attrs writes the version again)."""
+    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items() if k not in (ITEMS_ATTR, "adaptloc_version")}
 
 
 def _items(f: h5py.File, path: Path) -> list:

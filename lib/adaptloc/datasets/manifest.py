@@ -99,11 +99,8 @@ def _check(part: str, mode: str) -> None:
 
 
 def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def manifest_rows(type: str, root: Path | str, part: str, mode: str) -> list[dict]:
