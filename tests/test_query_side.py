@@ -173,3 +173,31 @@ def test_recall_counts_missing_poses_as_misses_and_leaves_unknown_conditions_emp
     assert table[table.condition == "night"].n_queries.eq(4).all()
     assert table[table.condition == "day"].recall.isna().all()
     assert errors.localized.tolist() == [True, True, True, False, False]
+
+
+def test_matching_onto_map_keypoints_only(world, tmp_path):
+    """matching.map_keypoints_only: each query is matched to the reference keypoints with a
+    3D point only, by the same mutual-nearest-neighbour rule, indices into the full list."""
+    import torch
+
+    from adaptloc.io.h5 import open_h5, read_features
+    from adaptloc.localization import map_keypoints
+    from adaptloc.matching import mutual_nearest_neighbours
+
+    d = world["dir"]
+    observing = map_keypoints(d / "sfm")
+    query, ref = world["targets"][0].name, world["refs"][0]
+    with open_h5(d / "features.h5") as f:
+        n_ref = len(read_features(f, ref).keypoints)
+    assert 0 < len(observing[ref]) < n_ref  # some keypoints observe no point: the case that matters
+    match_features(d / "queries.h5", [(query, ref)], tmp_path / "m.h5", features_path1=d / "features.h5", candidates1=observing)
+    with h5py.File(tmp_path / "m.h5") as f:
+        m0, _ = read_matches(f, query, ref)
+    assert len(m0) > 100 and np.isin(m0[:, 1], observing[ref]).all()
+    with open_h5(d / "queries.h5") as fq, open_h5(d / "features.h5") as fr:
+        q, r = read_features(fq, query).descriptors, read_features(fr, ref).descriptors
+    expected, _ = mutual_nearest_neighbours(torch.from_numpy(q), torch.from_numpy(r[observing[ref]]))
+    rows = np.flatnonzero(expected.numpy() >= 0)
+    assert np.array_equal(m0, np.stack([rows, observing[ref][expected.numpy()[rows]]], 1))
+    with pytest.raises(ValueError, match="no entry among the candidate keypoints"):
+        match_features(d / "queries.h5", [(query, ref)], tmp_path / "n.h5", features_path1=d / "features.h5", candidates1={})

@@ -30,6 +30,11 @@ class MapIndex:
         xyz = np.stack([rec.points3D[int(i)].xyz for i in ids]) if len(ids) else np.zeros((0, 3))
         return cls(point_ids, ids, xyz)
 
+    def observing(self) -> dict[str, np.ndarray]:
+        """Per reference image, the indices of its keypoints that observe a map point: the
+        only ones a 2D–3D correspondence can come from."""
+        return {name: np.flatnonzero(ids >= 0) for name, ids in self.point_ids.items()}
+
     def rows(self, point_ids: np.ndarray) -> np.ndarray:
         """Row of each point id in `ids` / `xyz`."""
         return np.searchsorted(self.ids, point_ids)
@@ -43,6 +48,13 @@ class PoseEstimate:
     keypoint_indices: np.ndarray  # query keypoint of each 2D–3D correspondence
     point3D_ids: np.ndarray
     inlier_mask: np.ndarray
+
+
+def map_keypoints(model_path) -> dict[str, np.ndarray]:
+    """`MapIndex.observing` of the COLMAP model in `model_path`."""
+    import pycolmap
+
+    return MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model_path))).observing()
 
 
 def correspondences_2d3d(matches_by_ref: dict[str, np.ndarray], index: MapIndex) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,7 @@ from collections import OrderedDict
 from pathlib import Path
 
 import h5py
+import numpy as np
 import torch
 from tqdm import tqdm
 
@@ -155,10 +156,15 @@ def match_features(
     device: str = "cpu",
     attrs: dict | None = None,
     features_path1: Path | None = None,
+    candidates1: dict[str, np.ndarray] | None = None,
 ) -> Path:
     """Match every pair, name0 read from `features_path` and name1 from `features_path1`
     (default: the same file), into `output` (hloc matches layout). method: mnn (mutual
-    nearest neighbours, `min_similarity`), lightglue (DISK features only) or sift."""
+    nearest neighbours, `min_similarity`), lightglue (DISK features only) or sift.
+
+    candidates1: per name1, the indices of its keypoints that may be matched (e.g. those
+    that observe a map point, `localization.map_keypoints`); the others are left out of
+    the matching, and matches0 still index name1's full keypoint list."""
     if method not in MATCHERS:
         raise ValueError(f"unknown matching method {method!r}; expected one of {MATCHERS}")
     lightglue = _lightglue_for(features_path, features_path1, device) if method == "lightglue" else None
@@ -169,20 +175,31 @@ def match_features(
         get0 = FeatureCache(f0)
         get1 = get0 if features_path1 is None else FeatureCache(f1)
         for name0, name1 in tqdm(pairs, desc=f"matching ({method})", unit="pair"):
-            d0 = torch.from_numpy(get0(name0).descriptors).to(device)
-            d1 = torch.from_numpy(get1(name1).descriptors).to(device)
+            feat0, feat1 = get0(name0), get1(name1)
+            keep1 = None if candidates1 is None else _candidates(candidates1, name1, features_path1 or features_path)
+            d0 = torch.from_numpy(feat0.descriptors).to(device)
+            d1 = torch.from_numpy(feat1.descriptors if keep1 is None else feat1.descriptors[keep1]).to(device)
             if method == "sift":
                 m0, s0 = (t.cpu().numpy() for t in sift_ratio_matches(d0, d1))
             elif method == "lightglue":
-                feat0, feat1 = get0(name0), get1(name1)  # cached: read once above
-                k0, k1 = (torch.from_numpy(f.keypoints).to(device) for f in (feat0, feat1))
+                k0 = torch.from_numpy(feat0.keypoints).to(device)
+                k1 = torch.from_numpy(feat1.keypoints if keep1 is None else feat1.keypoints[keep1]).to(device)
                 m0, s0 = (t.cpu().numpy() for t in lightglue_matches(lightglue, k0, d0, feat0.image_size, k1, d1, feat1.image_size))
             else:
                 m0, s0 = (t.cpu().numpy() for t in mutual_nearest_neighbours(d0, d1, min_similarity))
+            if keep1 is not None:  # back to indices into name1's full keypoint list
+                m0 = np.where(m0 >= 0, keep1[np.maximum(m0, 0)], -1)
             write_matches(out, name0, name1, m0, s0)
             n_matches += int((m0 > -1).sum())
     logger.info("%d pairs, %.0f matches per pair -> %s", len(pairs), n_matches / max(len(pairs), 1), output)
     return output
+
+
+def _candidates(candidates: dict[str, np.ndarray], name: str, path: Path) -> np.ndarray:
+    if name not in candidates:
+        raise ValueError(f"{path}: {name} has no entry among the candidate keypoints (is it an image of the map?); "
+                         "rebuild the map and the matches from the same reference features")
+    return candidates[name]
 
 
 def sift_ratio_matches(desc0: torch.Tensor, desc1: torch.Tensor, max_ratio: float = 0.8, max_distance: float = 0.7):

@@ -156,19 +156,23 @@ def retrieval_pairs(*, dataset: dict, split: Path, queries: Path, db: Path, voca
     return write_pairs(pairs, output)
 
 
-def query_matches(*, queries: Path, db: Path, pairs: Path, split: Path, splits: list[str], num_pairs: int,
-                  min_similarity: float, device: str, method: str, matcher: str, threads: int, shard: str | None,
-                  output: Path) -> Path:
+def query_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: Path, splits: list[str], num_pairs: int,
+                  min_similarity: float, map_keypoints_only: bool, device: str, method: str, matcher: str, threads: int,
+                  shard: str | None, output: Path) -> Path:
     """Matches (`matcher`: mnn or lightglue) of the queries in the roles `splits` to their
-    top `num_pairs` retrieved reference images."""
+    top `num_pairs` retrieved reference images; with `map_keypoints_only`, to the reference
+    keypoints that observe a point of the map `model` only."""
     _torch_threads(threads)
     from .backbones import resolve_device
+    from .localization import map_keypoints
     from .matching import match_features
     from .pairs import top_pairs
 
     chosen = chunk(top_pairs(read_pairs(pairs), set(_names_in(split, splits)), num_pairs), shard)
     return match_features(queries, chosen, output, method=matcher, min_similarity=min_similarity, device=resolve_device(device),
-                          features_path1=db, attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs) | shard_attrs(shard, chosen))
+                          features_path1=db, candidates1=map_keypoints(model) if map_keypoints_only else None,
+                          attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs, map_keypoints_only=map_keypoints_only)
+                          | shard_attrs(shard, chosen))
 
 
 # Registration of the few-shot images ---------------------------------------------------------

@@ -73,6 +73,7 @@ rule query_matches:
     input:
         queries=query_features,
         db=learned_db_features,
+        model=learned_map,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -80,6 +81,7 @@ rule query_matches:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        map_keypoints_only=config["matching"]["map_keypoints_only"],
         matcher=config["matching"]["method"],
         device=config["device"],
         splits=["test"],
@@ -140,6 +142,7 @@ use rule query_matches as validation_matches with:
     input:
         queries=validation_features,
         db=learned_db_features,
+        model=learned_map,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -147,6 +150,7 @@ use rule query_matches as validation_matches with:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        map_keypoints_only=config["matching"]["map_keypoints_only"],
         matcher=config["matching"]["method"],
         device=config["device"],
         splits=["val"],

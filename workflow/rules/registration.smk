@@ -47,6 +47,7 @@ rule registration_learned_matches:
     input:
         queries="results/{dataset}/features/pretrained-queries.h5",
         db=learned_db_features,
+        model=learned_map,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -54,6 +55,9 @@ rule registration_learned_matches:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        # Every reference keypoint, whatever matching.map_keypoints_only says: the learned
+        # check's support threshold is counted that way, and its decisions fix the training set.
+        map_keypoints_only=False,
         matcher=config["matching"]["method"],
         device=config["device"],
         splits=["train", "val"],
