@@ -291,15 +291,43 @@ def _training(rate: dict, reuse: bool, steps=6) -> list[dict]:
     targets = {p.target for p in epoch[0]}
     x = inputs[next(iter(targets))]
     head = flops_of(lambda: backbone.head(cache.trunks[next(iter(targets))]))
-    # Floor: the head forward + backward (≈ 3× forward) of every distinct target of the batch.
+    # Floor: the head forward + backward (≈ 3× forward) of every distinct target of the batch,
+    # and the products the losses cannot do without (hardest-negative similarities, SoftMatch,
+    # covariances), counted over one whole step, at the sgemm rate.
     floor = 3 * head * len(targets) / (rate["conv_gflops"] * 1e9)
+    products = step_flops(step)["products"]
     with torch.no_grad():
         trunk = flops_of(lambda: backbone.trunk(x))
     if not reuse:
         floor += trunk * len(targets) / (rate["conv_gflops"] * 1e9)
+    head_floor = floor
+    floor += products / (rate["sgemm_gflops"] * 1e9)
     return [dict(stage="training", case=f"ours, batch 10, trunk {'reused' if reuse else 'recomputed'}", unit="s/step",
-                 value=s, seconds=s, gflop=(3 * head + (0 if reuse else trunk)) * len(targets) / 1e9, floor_s=floor,
-                 ratio_to_floor=s / floor, peak_mb=peak_mb(), note=f"trunk cache of {len(cache.trunks)} images: {cache_s:.1f} s once")]
+                 value=s, seconds=s, gflop=(3 * head + (0 if reuse else trunk)) * len(targets) / 1e9 + products / 1e9, floor_s=floor,
+                 ratio_to_floor=s / floor, peak_mb=peak_mb(),
+                 note=f"{s / head_floor:.2f}× the network part alone; trunk cache of {len(cache.trunks)} images: {cache_s:.1f} s once")]
+
+
+def step_flops(fn) -> dict:
+    """FLOPs of one call, split into convolutions (the network) and matrix products, by
+    torch's own FLOP formulas (FlopCounterMode's module tracking fails on the no_grad
+    detection inside a training step, so its registry is read directly)."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+    from torch.utils.flop_counter import flop_registry
+
+    counts = {"network": 0.0, "products": 0.0}
+
+    class Count(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            out = func(*args, **(kwargs or {}))
+            if func._overloadpacket in flop_registry:
+                flops = flop_registry[func._overloadpacket](*args, **(kwargs or {}), out_val=out)
+                counts["network" if "convolution" in str(func) else "products"] += float(flops)
+            return out
+
+    with Count():
+        fn()
+    return counts
 
 
 def case_training_reuse(rate: dict) -> list[dict]:

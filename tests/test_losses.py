@@ -171,6 +171,38 @@ def test_corres_grid_candidates_same_as_positions(monkeypatch):
     assert corres_loss(**case, neg_tgt_grid=(15, 20)).item() == corres_loss(**case).item()
 
 
+def test_scattered_candidates_window_equals_the_full_mask(monkeypatch):
+    # Keypoint lists (no grid): the x-band search must mask exactly the cells a full N×M
+    # mask does, so the chosen negatives are the same, bit for bit. Cases: candidates
+    # exactly on the radius, repeated x values, runs that reach either end of the sorted
+    # list, queries with no candidate near, and a radius that holds everything.
+    g = torch.Generator().manual_seed(5)
+    n, m = 200, 700
+    query, cand = unit(n, 16, 11), unit(m, 16, 12)
+    cand_pos = torch.rand(m, 2, generator=g) * 300
+    cand_pos[:50, 0] = cand_pos[50:100, 0]  # repeated x
+    query_pos = torch.rand(n, 2, generator=g) * 300
+    query_pos[:10] = cand_pos[:10] + torch.tensor([25.0, 0.0])  # on the edge along x
+    query_pos[10:20] = cand_pos[10:20] + torch.tensor([3.0, -25.0])  # on the edge along y
+    query_pos[20:23] = torch.tensor([[-1e4, 50.0], [1e4, 50.0], [150.0, 1e4]])  # nothing near
+    query_pos[23:26] = torch.tensor([[0.0, 0.0], [300.0, 300.0], [300.0, 0.0]])  # runs at the list's ends
+
+    def full_mask(radius):
+        sim = query @ cand.T
+        inside = torch.maximum((query_pos[:, None, 0] - cand_pos[None, :, 0]).abs(),
+                               (query_pos[:, None, 1] - cand_pos[None, :, 1]).abs()) <= radius
+        best, idx = sim.masked_fill(inside, -math.inf).max(dim=1)
+        return idx, best > -math.inf
+
+    for radius in (25.0, 1e5):
+        idx, valid = full_mask(radius)
+        for chunk in (1 << 24, 3000):  # one block, and several
+            monkeypatch.setattr(losses, "_CHUNK_ELEMENTS", chunk)
+            idx_b, valid_b = losses._hardest_negatives(query, query_pos, cand, cand_pos, radius)
+            assert torch.equal(valid, valid_b) and torch.equal(idx[valid], idx_b[valid])
+        assert valid.all() if radius == 25.0 else not valid.any()
+
+
 def test_corres_gradient_is_bitwise_reproducible():
     # The hardest negatives repeat (many rows pick the same cell): gathering them with
     # advanced indexing accumulates its backward in a thread-dependent order.

@@ -53,6 +53,29 @@ def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
     sim.scatter_(1, cells, torch.where(empty, sim.gather(1, cells), inf))
 
 
+def _fill_band_window(sim, query_pos, cand_pos, order, safe_radius):
+    """In place: sim[i, j] = −inf for every candidate j inside safe_radius of query i, for
+    scattered candidates (a keypoint list). With the candidates sorted by x (`order`), those
+    within the radius along x are one run of the sorted list: only that run is tested, with
+    the same per-pair comparison as a full N×M mask, so the same cells are written. The run
+    is found with 1 px to spare, so that rounding at its ends can only add candidates, which
+    the exact test then leaves out."""
+    xs = cand_pos[order, 0].contiguous()
+    lo = torch.searchsorted(xs, query_pos[:, 0] - (safe_radius + 1))
+    n_run = torch.searchsorted(xs, query_pos[:, 0] + (safe_radius + 1), right=True) - lo
+    k = int(n_run.max())
+    if k == 0:
+        return
+    # Runs shorter than the longest repeat their last slot: the same column, the same test,
+    # the same value written twice. An empty run writes its slot's value back unchanged.
+    slot = lo[:, None] + torch.minimum(torch.arange(k, device=sim.device)[None], (n_run - 1).clamp_min(0)[:, None])
+    cols = order[slot.clamp_max(len(order) - 1)]
+    pos = cand_pos[cols]  # N×k×2
+    inside = (n_run > 0)[:, None] & (torch.maximum((query_pos[:, None, 0] - pos[..., 0]).abs(),
+                                                   (query_pos[:, None, 1] - pos[..., 1]).abs()) <= safe_radius)
+    sim.scatter_(1, cols, torch.where(inside, torch.full_like(sim[:, :1], -math.inf), sim.gather(1, cols)))
+
+
 @torch.no_grad()
 def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None):
     """Index of the most similar candidate outside `safe_radius` of each query's position.
@@ -60,7 +83,8 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None)
     query N×D at query_pos N×2, cand M×D at cand_pos M×2. "Outside" is D2-Net's
     max(|dx|, |dy|) > safe_radius. grid=(h, w) says cand_pos is a row-major h×w grid
     (cand_pos[i·w + j] = (x_j, y_i), a dense map's cells): the inside set is then a
-    rectangle of cells, written directly: the same result in a fraction of the time.
+    rectangle of cells, written directly; otherwise only each query's band of candidates
+    along x is tested. Both give a full N×M mask's result in a fraction of its time.
     Returns (idx N long, valid N bool); valid is False where every candidate is inside
     the radius. No gradient: the caller gathers cand.index_select(0, idx).
     """
@@ -72,15 +96,12 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None)
     query, cand = query.detach(), cand.detach()
     query_pos, cand_pos = query_pos.detach().to(query.dtype), cand_pos.detach().to(query.dtype)
     rows = max(1, _CHUNK_ELEMENTS // m)
+    order = torch.argsort(cand_pos[:, 0]) if grid is None else None
     for start in range(0, n, rows):
         sl = slice(start, start + rows)
         sim = query[sl] @ cand.T
         if grid is None:
-            inside = torch.maximum(
-                (query_pos[sl, None, 0] - cand_pos[None, :, 0]).abs(),
-                (query_pos[sl, None, 1] - cand_pos[None, :, 1]).abs(),
-            ) <= safe_radius
-            sim.masked_fill_(inside, -math.inf)
+            _fill_band_window(sim, query_pos[sl], cand_pos, order, safe_radius)
         else:
             _fill_grid_window(sim, query_pos[sl], cand_pos, grid, safe_radius)
         best, idx[sl] = sim.max(dim=1)
