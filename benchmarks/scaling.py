@@ -38,6 +38,9 @@ SNAKEMAKE = Path(sys.executable).with_name("snakemake")
 DAY, NIGHT = 20, 100  # queries at every size
 TARGETS = {"aachen": (6697, 1015), "robotcar": (26121, 1000)}
 NODES = 8  # the SLURM profile's shards
+# Stages whose work stops growing at a number of reference images: the vocabulary samples
+# vocabulary.num_images of them (config.yaml).
+CAPPED = {"vocabulary": yaml.safe_load((PROJECT / "config.yaml").read_text())["vocabulary"]["num_images"]}
 
 # (stage, target path under results/{ds}/, what its size is: "refs" or "queries", sharded?)
 STAGES = [
@@ -85,14 +88,18 @@ def write_config(work: Path, sizes: list[int]) -> Path:
     return path
 
 
-def measure(work: Path, config: Path, sizes: list[int], sift_up_to: int, cores: int) -> pd.DataFrame:
+def measure(work: Path, config: Path, sizes: list[int], sift_up_to: int, cores: int, only: list[str] | None) -> pd.DataFrame:
+    """One row per stage and size. `only`: measure these stages again in a kept working
+    directory (their outputs are removed first; the stages before them must be there)."""
     rows = []
     for n in sizes:
         ds = f"scale{n}"
         for stage, path, unit, sharded in STAGES:
-            if "sift" in stage and n > sift_up_to:
+            if ("sift" in stage and n > sift_up_to) or (only and stage not in only):
                 continue
             target = f"datasets/{ds}" if path is None else f"results/{ds}/{path}"
+            if only:
+                shutil.rmtree(work / target) if (work / target).is_dir() else (work / target).unlink(missing_ok=True)
             out = snakemake(work, config, target, cores)
             rows.append(dict(stage=stage, references=n, queries=DAY + NIGHT, size_unit=unit, sharded=sharded,
                              call_seconds=out["seconds"], peak_mb=round(out["peak_mb"])))
@@ -110,15 +117,17 @@ def fit(rows: pd.DataFrame) -> pd.DataFrame:
     per query and grow with the map only through retrieval), and the projections."""
     out = []
     for stage, g in rows[rows.stage != "generate"].groupby("stage", sort=False):  # a placed dataset is not generated
-        n, t, mem = g.references.to_numpy(float), g.seconds.to_numpy(float), g.peak_mb.to_numpy(float)
+        cap = CAPPED.get(stage, np.inf)
+        n, t, mem = np.minimum(g.references.to_numpy(float), cap), g.seconds.to_numpy(float), g.peak_mb.to_numpy(float)
         per_query = g.size_unit.iloc[0] == "queries"
         ok = t > 0.5  # below that the timing is Snakemake's noise
         b, log_a = np.polyfit(np.log(n[ok]), np.log(t[ok]), 1) if ok.sum() >= 2 else (1.0, np.log(max(t.max(), 0.1) / n.max()))
         b_mem = np.polyfit(np.log(n), np.log(mem), 1)[0] if len(n) >= 2 else 0.0
-        row = dict(stage=stage, sizes=" ".join(str(int(x)) for x in n), seconds=" ".join(f"{x:.0f}" for x in t),
+        row = dict(stage=stage, sizes=" ".join(str(int(x)) for x in g.references), seconds=" ".join(f"{x:.0f}" for x in t),
                    exponent=round(float(b), 2), peak_mb=" ".join(f"{x:.0f}" for x in mem), memory_exponent=round(float(b_mem), 2),
                    sharded=bool(g.sharded.iloc[0]))
         for name, (refs, queries) in TARGETS.items():
+            refs = min(refs, cap)
             seconds = float(np.exp(log_a) * refs**b)
             if per_query:  # measured on DAY + NIGHT queries
                 seconds *= queries / (DAY + NIGHT)
@@ -166,17 +175,24 @@ def main():
     parser.add_argument("--sift-up-to", type=int, default=480, help="largest size that also builds the SIFT model")
     parser.add_argument("--cores", type=int, default=2)
     parser.add_argument("--keep", type=Path, help="work here and keep it (default: a temporary directory)")
+    parser.add_argument("--only", nargs="+", choices=[s for s, *_ in STAGES], help="measure these stages again (with --keep)")
     args = parser.parse_args()
+    if args.only and not args.keep:
+        parser.error("--only measures again in the working directory of an earlier --keep run")
     work = args.keep or Path(tempfile.mkdtemp(prefix="adaptloc-scaling-"))
     work.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     try:
-        rows = measure(work, write_config(work, args.sizes), args.sizes, args.sift_up_to, args.cores)
+        rows = measure(work, write_config(work, args.sizes), args.sizes, args.sift_up_to, args.cores, args.only)
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
     from table import machine  # benchmarks/table.py
 
+    if args.only:  # the other stages' rows stay
+        old = pd.read_csv(HERE / "scaling.csv")
+        rows = pd.concat([old[~old.stage.isin(args.only)], rows]).set_index("stage").loc[
+            [s for s, *_ in STAGES if s in set(old.stage) | set(rows.stage)]].reset_index()
     rows.to_csv(HERE / "scaling.csv", index=False)
     fits = fit(rows)
     plot(rows, HERE / "scaling.png")

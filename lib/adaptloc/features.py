@@ -12,6 +12,7 @@ from tqdm import tqdm
 from . import logger
 from .io.h5 import atomic_h5, write_features
 from .io.images import read_image
+from .memory import trim_heap
 
 
 def extract_features(extractor, image_root: Path, names: list[str], output: Path, attrs: dict | None = None) -> Path:
@@ -23,19 +24,28 @@ def extract_features(extractor, image_root: Path, names: list[str], output: Path
     return extract_groups([(extractor, names)], image_root, output, dict(attrs or {}, backbone=extractor.name))
 
 
+# Images between two trims of the heap: a trim costs a few page faults more on the next
+# images (trimming after every image made extraction ~30 % slower); 32 bound the growth
+# to ~250 MB.
+TRIM_EVERY = 32
+
+
 def extract_groups(groups: list[tuple[object, list[str]]], image_root: Path, output: Path, attrs: dict | None = None) -> Path:
     """Several (extractor, names) groups into one file, e.g. each query condition with the
     network adapted to it. An extractor may be a callable returning one, so a model is
     loaded only when its group starts. `attrs` name the backbone and what made the file."""
     image_root, output = Path(image_root), Path(output)
     total = sum(len(n) for _, n in groups)
-    n_keypoints = 0
+    n_keypoints = n_written = 0
     with atomic_h5(output, dict(stage="features", num_images=total, **(attrs or {}))) as f:
         for extractor, names in groups:
             extractor = extractor() if callable(extractor) else extractor
             for name, features in tqdm(zip(names, _extract_all(extractor, image_root, names)), total=len(names),
                                        desc=f"{extractor.name} features", unit="img"):
                 write_features(f, name, features)
+                n_written += 1
+                if n_written % TRIM_EVERY == 0:  # else the process grows by ~8 MB an image (adaptloc.memory)
+                    trim_heap()
                 n_keypoints += len(features.keypoints)
     logger.info("%d images, %.0f keypoints per image -> %s", total, n_keypoints / max(total, 1), output)
     return output
