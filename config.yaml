@@ -36,7 +36,7 @@ backbones:
 # Reference pairs from the known poses: the nearest images whose view frusta overlap.
 pairs: {num_pairs: 10, depth_range: [2.0, 40.0], min_overlap: 0.1, num_candidates: 50}
 # Query matcher: mnn, or lightglue (DISK's LightGlue; the disk backbone only); map_keypoints_only:
-# match queries only to reference keypoints with a 3D point (benchmarks/map_keypoints_val.md).
+# match queries only to reference keypoints with a 3D point (benchmarks/query_matching_demo_val.md).
 matching: {method: mnn, min_similarity: null, map_keypoints_only: false}
 sfm: {max_epipolar_error: 4.0, min_points: 1000, min_tri_angle: 3.0, max_reproj_error: 2.0}
 # Coarse visual words (paper: k = 64 on 1k images x 3k descriptors).

@@ -1,15 +1,22 @@
-"""What matching the queries only to the reference keypoints that observe a map point
-changes (`matching.map_keypoints_only`): matching time, 2D–2D matches, 2D–3D
-correspondences, inliers and pose recall, each method on the demo's existing features.
+"""Variants of the query matching on a dataset's existing features, each measured by the
+pipeline's own stages (`adaptloc.stages`: query matches, localization, evaluation) into a
+temporary folder: the matcher (`mnn` | `lightglue`, DISK only), matching only the reference
+keypoints that observe a map point (`map_keypoints_only`) and the number of retrieved
+pairs per query. Reports matching time, 2D–2D matches, 2D–3D correspondences, inliers,
+localization time and night recall per method.
 
 Only a reference keypoint with a 3D point can give a 2D–3D correspondence, but mutual
 nearest neighbours over fewer candidates is not the same relation: a query keypoint
-whose nearest reference keypoint has no 3D point may now match one that has. So this
-is measured, not assumed. Runs the pipeline's own stages (`adaptloc.stages`) on
-results/demo's files (run `make demo` first) into a temporary folder; decide on the
-validation images (`--split val`), confirm on the test queries (`--split test`).
+whose nearest reference keypoint has no 3D point may now match one that has. So this is
+measured, not assumed. Decide on the validation images (`--split val`); the test queries
+are for the end.
 
-    python benchmarks/map_keypoints.py --split val [--methods pretrained finetune ours paper]
+    python benchmarks/query_matching.py --split val                       # results/demo, map keypoints or not
+    python benchmarks/query_matching.py --dataset demo_disk --split test --matchers mnn lightglue \\
+        --settings all --num-pairs 5 --configfile experiments/disk.yaml
+
+Rows accumulate in benchmarks/query_matching_{dataset}_{split}.{csv,md} (a row measured
+again replaces the old one).
 """
 import numpy as np  # noqa: I001  (before pycolmap: docs/design.md, "Dependencies")
 
@@ -23,11 +30,13 @@ import pandas as pd
 import torch
 
 from adaptloc import stages
-from adaptloc.config import load_config
+from adaptloc.config import CONFIG, load_config
+from adaptloc.sweeps import normalize_methods, sweep_methods
 
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE.parent / "results" / "demo"
+PROJECT = HERE.parent
 THREADS = 2
+KEY = ["method", "split", "matcher", "map_keypoints_only", "num_pairs"]
 
 
 def localization_counts(log: Path) -> dict:
@@ -40,59 +49,68 @@ def localization_counts(log: Path) -> dict:
     return out
 
 
-def measure(config: dict, method: str, split: str, restrict: bool, tmp: Path) -> dict:
-    backbone = config["datasets"]["demo"].get("backbone", "xfeat")
-    c = config["datasets"]["demo"]
-    dataset = dict(name="demo", type=c["type"], root=str(HERE.parent / c["root"]), target_conditions=c["target_conditions"])
+def measure(config: dict, name: str, method: str, split: str, matcher: str, restrict: bool, num_pairs: int, tmp: Path) -> dict:
+    c = config["datasets"][name]
+    results = PROJECT / "results" / name
+    backbone = c.get("backbone", "xfeat")
+    dataset = dict(name=name, type=c["type"], root=str(PROJECT / c["root"]), target_conditions=c["target_conditions"])
     role, queries = ("val", "validation") if split == "val" else ("test", "queries")
-    features = RESULTS / "features" / f"{method}-{queries}.h5"
-    if method == "pretrained" and split == "val":
-        features = RESULTS / "features" / "pretrained-queries.h5"  # holds every query's pretrained features
-    db, model = RESULTS / "features" / f"{backbone}-db.h5", RESULTS / "sfm" / backbone
-    pairs, split_file = RESULTS / "pairs" / "queries.txt", RESULTS / "splits.csv"
-    tag = f"{method}-{split}-{'map' if restrict else 'all'}"
+    methods = normalize_methods(config["methods"])
+    methods |= sweep_methods(methods, config["sweeps"])  # e.g. ours-seed1, as the Snakefile names them
+    trained = bool(methods[method]["losses"])
+    features = results / "features" / (f"{method}-{queries}.h5" if trained else "pretrained-queries.h5")  # pretrained: every query
+    db, model = results / "features" / f"{backbone}-db.h5", results / "sfm" / backbone
+    pairs, split_file = results / "pairs" / "queries.txt", results / "splits.csv"
+    tag = f"{method}-{split}-{matcher}-{'map' if restrict else 'all'}-{num_pairs}"
+    localization = dict(config["localization"], num_pairs=num_pairs)
     start = time.perf_counter()
     stages.query_matches(queries=features, db=db, model=model, pairs=pairs, split=split_file, splits=[role],
-                         num_pairs=config["localization"]["num_pairs"], min_similarity=config["matching"]["min_similarity"],
-                         map_keypoints_only=restrict, device="cpu", method=method, matcher="mnn", threads=THREADS,
+                         num_pairs=num_pairs, min_similarity=config["matching"]["min_similarity"],
+                         map_keypoints_only=restrict, device="cpu", method=method, matcher=matcher, threads=THREADS,
                          shard=None, output=tmp / f"{tag}.h5")
     seconds = time.perf_counter() - start
     stages.localize(dataset=dataset, method=method, split=split_file, splits=[role], features=features,
-                    matches=tmp / f"{tag}.h5", pairs=pairs, db=db, model=model, options=config["localization"], shard=None,
+                    matches=tmp / f"{tag}.h5", pairs=pairs, db=db, model=model, options=localization, shard=None,
                     poses=tmp / f"{tag}.txt", log=tmp / f"{tag}-log.h5")
     stages.evaluate(dataset=dataset, method=method, split=split_file, splits=[role], poses=tmp / f"{tag}.txt",
                     thresholds=config["evaluation"]["thresholds"], recall=tmp / f"{tag}.csv", errors=tmp / f"{tag}-errors.csv")
     recall = pd.read_csv(tmp / f"{tag}.csv")
     night = recall[recall.condition != "day"].sort_values("threshold_m")
-    return dict(method=method, split=split, map_keypoints_only=restrict, matching_s=round(seconds, 1),
-                **{k: round(v, 1) for k, v in localization_counts(tmp / f"{tag}-log.h5").items()},
+    return dict(method=method, split=split, matcher=matcher, map_keypoints_only=restrict, num_pairs=num_pairs,
+                matching_s=round(seconds, 1), **{k: round(v, 1) for k, v in localization_counts(tmp / f"{tag}-log.h5").items()},
                 **{f"night_{r.threshold_m:g}m": r.recall for r in night.itertuples()})
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset", default="demo")
+    parser.add_argument("--configfile", nargs="*", default=[], help="config files after config.yaml (e.g. experiments/disk.yaml)")
     parser.add_argument("--split", choices=["val", "test"], required=True)
     parser.add_argument("--methods", nargs="*", default=["pretrained", "finetune", "ours", "paper"])
+    parser.add_argument("--matchers", nargs="*", choices=["mnn", "lightglue"], default=["mnn"])
     parser.add_argument("--settings", nargs="*", choices=["all", "map"], default=["all", "map"],
                         help="all: every reference keypoint (hloc); map: those that observe a map point")
+    parser.add_argument("--num-pairs", type=int, help="retrieved pairs per query (default: localization.num_pairs)")
     args = parser.parse_args()
     torch.set_num_threads(THREADS)
-    config = load_config()
+    config = load_config(CONFIG, *args.configfile)
+    num_pairs = args.num_pairs or config["localization"]["num_pairs"]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for method in args.methods:
-            for restrict in [s == "map" for s in args.settings]:
-                rows.append(measure(config, method, args.split, restrict, Path(tmp)))
-                print(rows[-1], flush=True)
+            for matcher in args.matchers:
+                for restrict in [s == "map" for s in args.settings]:
+                    rows.append(measure(config, args.dataset, method, args.split, matcher, restrict, num_pairs, Path(tmp)))
+                    print(rows[-1], flush=True)
     table = pd.DataFrame(rows)
-    out = HERE / f"map_keypoints_{args.split}.md"
+    out = HERE / f"query_matching_{args.dataset}_{args.split}.md"
     if out.with_suffix(".csv").exists():  # a later call adds its rows (e.g. more methods or seeds)
         old = pd.read_csv(out.with_suffix(".csv"))
-        table = pd.concat([old, table]).drop_duplicates(["method", "split", "map_keypoints_only"], keep="last")
+        table = pd.concat([old, table]).drop_duplicates(KEY, keep="last")
     table.to_csv(out.with_suffix(".csv"), index=False)
-    out.write_text(f"# Query matching onto map keypoints only ({args.split} queries of the demo)\n\n"
-                   "Written by `benchmarks/map_keypoints.py`; means per query; recall in % (night).\n\n"
-                   + table.to_markdown(index=False) + "\n")
+    out.write_text(f"# Query matching variants ({args.split} queries of {args.dataset})\n\n"
+                   "Written by `benchmarks/query_matching.py`; means per query, times in seconds for all the split's "
+                   "queries (2 cores); recall in % (night).\n\n" + table.to_markdown(index=False) + "\n")
     print(table.to_string(index=False))
 
 

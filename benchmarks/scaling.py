@@ -144,13 +144,19 @@ def plot(rows: pd.DataFrame, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for stage, g in rows.groupby("stage", sort=False):
-        ax_t.loglog(g.references, g.seconds.clip(lower=0.1), "o-", label=stage)
-        ax_m.semilogx(g.references, g.peak_mb, "o-", label=stage)
+    fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(12, 4.5))
+    colours = plt.get_cmap("tab20").colors
+    for k, (stage, g) in enumerate(rows.groupby("stage", sort=False)):
+        style = dict(color=colours[k % len(colours)], marker="o", linestyle="--" if "sift" in stage else "-", label=stage)
+        ax_t.loglog(g.references, g.seconds.clip(lower=0.1), **style)
+        ax_m.semilogx(g.references, g.peak_mb, **style)
+    sizes = sorted(rows.references.unique())
+    for ax in (ax_t, ax_m):
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.minorticks_off()
     ax_t.set(xlabel="reference images", ylabel="seconds (2 cores)", title="stage time")
     ax_m.set(xlabel="reference images", ylabel="peak RSS (MB)", title="stage peak memory")
-    ax_t.legend(fontsize=7)
+    ax_m.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -196,7 +202,9 @@ def main():
     rows.to_csv(HERE / "scaling.csv", index=False)
     fits = fit(rows)
     plot(rows, HERE / "scaling.png")
-    note = f"{datetime.date.today().isoformat()}; {machine()}; {args.cores} cores; {time.perf_counter() - start:.0f} s in all"
+    note = f"{datetime.date.today().isoformat()}; {machine()}; {args.cores} cores; this call {time.perf_counter() - start:.0f} s"
+    if args.only:
+        note += f", measuring again: {', '.join(args.only)}"
     write_markdown(rows, fits, HERE / "scaling.md", note)
     print(fits.to_string(index=False))
 

@@ -136,7 +136,7 @@ properties:
           match the queries (test, validation, registration check) only to the reference keypoints
           that observe a point of the map, the only ones a 2D–3D correspondence can come from
           (false: to every reference keypoint, as hloc does). Measured on the validation images
-          (benchmarks/map_keypoints_val.md): matching 2.4x faster, 1.7x the 2D-3D correspondences
+          (benchmarks/query_matching_demo_val.md): matching 2.4x faster, 1.7x the 2D-3D correspondences
           and +25% inliers, but localization 2.4x slower (a lower inlier ratio) and recall within
           one query: false until a dataset shows a gain
         type: boolean
