@@ -98,8 +98,10 @@ def measure(work: Path, config: Path, sizes: list[int], sift_up_to: int, cores: 
             if ("sift" in stage and n > sift_up_to) or (only and stage not in only):
                 continue
             target = f"datasets/{ds}" if path is None else f"results/{ds}/{path}"
-            if only:
-                shutil.rmtree(work / target) if (work / target).is_dir() else (work / target).unlink(missing_ok=True)
+            if only and (work / target).is_dir():
+                shutil.rmtree(work / target)
+            elif only:
+                (work / target).unlink(missing_ok=True)
             out = snakemake(work, config, target, cores)
             rows.append(dict(stage=stage, references=n, queries=DAY + NIGHT, size_unit=unit, sharded=sharded,
                              call_seconds=out["seconds"], peak_mb=round(out["peak_mb"])))

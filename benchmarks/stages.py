@@ -61,11 +61,7 @@ def rates() -> dict:
 
 
 def flops_of(fn) -> float:
-    from torch.utils.flop_counter import FlopCounterMode
-
-    with FlopCounterMode(display=False) as counter:
-        fn()
-    return float(counter.get_total_flops())
+    return sum(step_flops(fn).values())
 
 
 def db_names(n: int) -> list[str]:
@@ -310,8 +306,8 @@ def _training(rate: dict, reuse: bool, steps=6) -> list[dict]:
 
 def step_flops(fn) -> dict:
     """FLOPs of one call, split into convolutions (the network) and matrix products, by
-    torch's own FLOP formulas (FlopCounterMode's module tracking fails on the no_grad
-    detection inside a training step, so its registry is read directly)."""
+    torch's own FLOP formulas, FlopCounterMode's registry (the mode itself fails on the
+    no_grad detection inside a training step: its module tracking)."""
     from torch.utils._python_dispatch import TorchDispatchMode
     from torch.utils.flop_counter import flop_registry
 

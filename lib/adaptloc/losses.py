@@ -53,14 +53,14 @@ def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
     sim.scatter_(1, cells, torch.where(empty, sim.gather(1, cells), inf))
 
 
-def _fill_band_window(sim, query_pos, cand_pos, order, safe_radius):
+def _fill_band_window(sim, query_pos, cand_pos, order, xs, safe_radius):
     """In place: sim[i, j] = −inf for every candidate j inside safe_radius of query i, for
-    scattered candidates (a keypoint list). With the candidates sorted by x (`order`), those
+    scattered candidates (a keypoint list). With the candidates sorted by x (`order`, their
+    sorted x `xs`), those
     within the radius along x are one run of the sorted list: only that run is tested, with
     the same per-pair comparison as a full N×M mask, so the same cells are written. The run
     is found with 1 px to spare, so that rounding at its ends can only add candidates, which
     the exact test then leaves out."""
-    xs = cand_pos[order, 0].contiguous()
     lo = torch.searchsorted(xs, query_pos[:, 0] - (safe_radius + 1))
     n_run = torch.searchsorted(xs, query_pos[:, 0] + (safe_radius + 1), right=True) - lo
     k = int(n_run.max())
@@ -96,12 +96,14 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None)
     query, cand = query.detach(), cand.detach()
     query_pos, cand_pos = query_pos.detach().to(query.dtype), cand_pos.detach().to(query.dtype)
     rows = max(1, _CHUNK_ELEMENTS // m)
-    order = torch.argsort(cand_pos[:, 0]) if grid is None else None
+    if grid is None:  # sorted once for every chunk of queries
+        order = torch.argsort(cand_pos[:, 0])
+        xs = cand_pos[order, 0].contiguous()
     for start in range(0, n, rows):
         sl = slice(start, start + rows)
         sim = query[sl] @ cand.T
         if grid is None:
-            _fill_band_window(sim, query_pos[sl], cand_pos, order, safe_radius)
+            _fill_band_window(sim, query_pos[sl], cand_pos, order, xs, safe_radius)
         else:
             _fill_grid_window(sim, query_pos[sl], cand_pos, grid, safe_radius)
         best, idx[sl] = sim.max(dim=1)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 
-_LIBC = ctypes.CDLL(ctypes.util.find_library("c")) if ctypes.util.find_library("c") else None
-_TRIM = getattr(_LIBC, "malloc_trim", None)
+_LIBC_PATH = ctypes.util.find_library("c")
+_TRIM = getattr(ctypes.CDLL(_LIBC_PATH), "malloc_trim", None) if _LIBC_PATH else None
 
 
 def trim_heap() -> None:
