@@ -316,7 +316,10 @@ def step_flops(fn) -> dict:
     class Count(TorchDispatchMode):
         def __torch_dispatch__(self, func, types, args=(), kwargs=None):
             out = func(*args, **(kwargs or {}))
-            if func._overloadpacket in flop_registry:
+            # A sparse operand (the bicubic sampler's backward) is not the dense product the
+            # registry's formula counts.
+            sparse = any(isinstance(a, torch.Tensor) and a.layout != torch.strided for a in args)
+            if func._overloadpacket in flop_registry and not sparse:
                 flops = flop_registry[func._overloadpacket](*args, **(kwargs or {}), out_val=out)
                 counts["network" if "convolution" in str(func) else "products"] += float(flops)
             return out

@@ -292,7 +292,8 @@ def softmatch_loss(
     if len(src_desc) == 0 or len(tgt_kp_desc) == 0:
         return _zero(tgt_kp_desc)
     w, h = (float(v) for v in image_size)
-    prob = torch.softmax(src_desc @ tgt_kp_desc.T / temperature, dim=1)
+    # 1/T scales the n source descriptors, not the n×m similarities (one pass less each way).
+    prob = torch.softmax((src_desc / temperature) @ tgt_kp_desc.T, dim=1)
     soft = prob @ tgt_kp_pos.to(prob.dtype)
     err = _safe_sqrt(((soft - true_pos.to(prob.dtype)) ** 2).sum(-1))
     return err.mean() / math.hypot(w, h)

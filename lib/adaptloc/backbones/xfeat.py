@@ -17,6 +17,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .base import Backbone, DenseOutput, resolve_device
+from .sampling import bicubic_sample
 
 # What adaptation may train: the whole last descriptor block, or only its final 1×1 conv.
 TRAINABLE_PARTS = ("block_fusion", "block_fusion.2")
@@ -123,5 +124,7 @@ class XFeatBackbone(Backbone):
         ).reshape(-1)
         if not descriptors:
             return None, scores
-        desc = self._bicubic(dense.descriptors[b], pos, H, W).reshape(len(keypoints), -1)
+        # XFeat's own bicubic sampler (InterpolateSparse2d), with a faster backward.
+        grid = self._bicubic.normgrid(pos, H, W).unsqueeze(-2).to(dense.descriptors.dtype)
+        desc = bicubic_sample(dense.descriptors[b], grid).permute(0, 2, 3, 1).reshape(len(keypoints), -1)
         return F.normalize(desc, dim=-1), scores
