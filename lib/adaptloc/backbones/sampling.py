@@ -2,9 +2,9 @@
 
 The forward is `F.grid_sample(mode="bicubic", align_corners=False)` itself, so what
 training samples equals what extraction samples, bit for bit. Only the backward is
-rewritten: torch's CPU grid-sampler backward runs on one thread for a batch of one and
-is slow (13 ms for 4,096 points on a 64×60×80 map); here it is one sparse product with
-the transposed tap matrix (~3 ms with building it). The taps' weights are torch's
+rewritten for the CPU, where torch's grid-sampler backward took 13 ms for 4,096 points on
+a 64×60×80 map; here it is one sparse product with the transposed tap matrix (~3 ms,
+building it included). The taps' weights are torch's
 cubic convolution (A = −0.75) with zero padding, so the gradient equals torch's up to
 float rounding (tests/test_sampling.py).
 """
@@ -73,8 +73,10 @@ class _BicubicSample(torch.autograd.Function):
 
 def bicubic_sample(dense: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     """`F.grid_sample(dense, grid, mode="bicubic", align_corners=False)` for a map of batch
-    one (1×C×h×w) at points grid 1×N×1×2, with the fast backward for `dense`. A grid that
-    needs a gradient, or a larger batch, goes to torch's own backward."""
-    if grid.requires_grad or dense.shape[0] != 1 or grid.shape[0] != 1 or grid.shape[2] != 1 or not dense.requires_grad:
+    one (1×C×h×w) at points grid 1×N×1×2, with the fast backward for `dense` on the CPU.
+    On CUDA (whose own backward is parallel), for a grid that needs a gradient or a larger
+    batch, it is torch's own backward."""
+    own = dense.device.type != "cpu" or grid.requires_grad or not dense.requires_grad
+    if own or dense.shape[0] != 1 or grid.shape[0] != 1 or grid.shape[2] != 1:
         return F.grid_sample(dense, grid, mode="bicubic", align_corners=False)
     return _BicubicSample.apply(dense, grid)
