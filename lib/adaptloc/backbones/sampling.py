@@ -2,11 +2,10 @@
 
 The forward is `F.grid_sample(mode="bicubic", align_corners=False)` itself, so what
 training samples equals what extraction samples, bit for bit. Only the backward is
-rewritten for the CPU, where torch's grid-sampler backward took 13 ms for 4,096 points on
-a 64×60×80 map; here it is one sparse product with the transposed tap matrix (~3 ms,
-building it included). The taps' weights are torch's
-cubic convolution (A = −0.75) with zero padding, so the gradient equals torch's up to
-float rounding (tests/test_sampling.py).
+rewritten, for the CPU, where torch's grid-sampler backward took 13 ms for 4,096 points
+on a 64×60×80 map: here it is one sparse product with the transposed tap matrix (~3 ms,
+building it included). The taps' weights are torch's cubic convolution (A = −0.75) with
+zero padding, so the gradient equals torch's up to float rounding (tests/test_sampling.py).
 """
 from __future__ import annotations
 
@@ -65,7 +64,7 @@ class _BicubicSample(torch.autograd.Function):
         rows = torch.zeros(h * w + 2, dtype=torch.long, device=cells.device)
         torch.cumsum(torch.bincount(cells, minlength=h * w + 1), 0, out=rows[1:])
         g = grad_out[0].reshape(c, -1).T.contiguous()  # N×C
-        with warnings.catch_warnings():  # "sparse CSR support is in beta": the product is exact as used here
+        with warnings.catch_warnings():  # torch's "sparse CSR is in beta" (this product: tests/test_sampling.py)
             warnings.simplefilter("ignore", UserWarning)
             taps_t = torch.sparse_csr_tensor(rows, order // 16, weight.reshape(-1)[order].to(g.dtype), (h * w + 1, len(g)))
         return (taps_t @ g)[:-1].T.reshape(1, c, h, w), None
