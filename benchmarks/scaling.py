@@ -32,6 +32,8 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from adaptloc.config import load_config
+
 HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 SNAKEMAKE = Path(sys.executable).with_name("snakemake")
@@ -39,8 +41,8 @@ DAY, NIGHT = 20, 100  # queries at every size
 TARGETS = {"aachen": (6697, 1015), "robotcar": (26121, 1000)}
 NODES = 8  # the SLURM profile's shards
 # Stages whose work stops growing at a number of reference images: the vocabulary samples
-# vocabulary.num_images of them (config.yaml).
-CAPPED = {"vocabulary": yaml.safe_load((PROJECT / "config.yaml").read_text())["vocabulary"]["num_images"]}
+# vocabulary.num_images of them (the pipeline's config).
+CAPPED = {"vocabulary": load_config()["vocabulary"]["num_images"]}
 
 # (stage, target path under results/{ds}/, what its size is: "refs" or "queries", sharded?)
 STAGES = [

@@ -56,11 +56,10 @@ def _fill_grid_window(sim, query_pos, cand_pos, grid, safe_radius):
 def _fill_band_window(sim, query_pos, cand_pos, order, xs, safe_radius):
     """In place: sim[i, j] = −inf for every candidate j inside safe_radius of query i, for
     scattered candidates (a keypoint list). With the candidates sorted by x (`order`, their
-    sorted x `xs`), those
-    within the radius along x are one run of the sorted list: only that run is tested, with
-    the same per-pair comparison as a full N×M mask, so the same cells are written. The run
-    is found with 1 px to spare, so that rounding at its ends can only add candidates, which
-    the exact test then leaves out."""
+    sorted x `xs`), those within the radius along x are one run of the sorted list: only
+    that run is tested, with the same per-pair comparison as a full N×M mask, so the same
+    cells are written. The run is found with 1 px to spare, so that rounding at its ends
+    can only add candidates, which the exact test then leaves out."""
     lo = torch.searchsorted(xs, query_pos[:, 0] - (safe_radius + 1))
     n_run = torch.searchsorted(xs, query_pos[:, 0] + (safe_radius + 1), right=True) - lo
     k = int(n_run.max())

@@ -135,10 +135,10 @@ properties:
         description: >-
           match the test and validation queries only to the reference keypoints that observe a
           point of the map, the only ones a 2D–3D correspondence can come from (false: to every
-          reference keypoint, as hloc does; the registration check always uses all). Measured on the validation images
-          (benchmarks/query_matching_demo_val.md): matching 2.4x faster, 1.7x the 2D-3D correspondences
-          and +25% inliers, but localization 2.4x slower (a lower inlier ratio) and recall within
-          one query: false until a dataset shows a gain
+          reference keypoint, as hloc does; the registration check always uses all). Measured
+          on the validation images (benchmarks/query_matching_demo_val.md): matching 2.4x
+          faster, 1.7x the 2D-3D correspondences and +25% inliers, but localization 2.4x slower
+          (a lower inlier ratio) and recall within one query: false until a dataset shows a gain
         type: boolean
         default: false
   sfm:

@@ -75,7 +75,6 @@ def bicubic_sample(dense: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     one (1×C×h×w) at points grid 1×N×1×2, with the fast backward for `dense` on the CPU.
     On CUDA (whose own backward is parallel), for a grid that needs a gradient or a larger
     batch, it is torch's own backward."""
-    own = dense.device.type != "cpu" or grid.requires_grad or not dense.requires_grad
-    if own or dense.shape[0] != 1 or grid.shape[0] != 1 or grid.shape[2] != 1:
-        return F.grid_sample(dense, grid, mode="bicubic", align_corners=False)
-    return _BicubicSample.apply(dense, grid)
+    fast = (dense.device.type == "cpu" and dense.requires_grad and not grid.requires_grad
+            and dense.shape[0] == grid.shape[0] == 1 and grid.shape[2] == 1)
+    return _BicubicSample.apply(dense, grid) if fast else F.grid_sample(dense, grid, mode="bicubic", align_corners=False)
