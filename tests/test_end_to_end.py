@@ -34,6 +34,17 @@ def test_recall_table_has_every_method_and_condition(run):
         assert (work / "results" / "tiny" / "report" / figure).stat().st_size > 0
 
 
+def test_comparisons_pair_every_method_with_the_pretrained_network(run):
+    work, _ = run
+    table = pd.read_csv(work / "results" / "tiny" / "comparisons.csv")
+    trained = [m for m, c in METHODS.items() if c.get("losses")]
+    pairs = set(zip(table.method, table.baseline))
+    assert {(m, "pretrained") for m in trained} <= pairs
+    assert (table.gained + table.lost <= table.n_queries).all() and table.p_value.between(0, 1).all()
+    assert (table.ci_low <= table.difference).all() and (table.difference <= table.ci_high).all()
+    assert "Paired differences" in (work / "results" / "tiny" / "report" / "recall.md").read_text()
+
+
 def test_intermediate_files_say_what_made_them(run):
     work, _ = run
     with h5py.File(work / "results" / "tiny" / "features" / "xfeat-db.h5", "r") as f:
@@ -66,7 +77,8 @@ def test_changing_one_weight_reruns_only_that_methods_chain(run):
     assert jobs.pop("total") == sum(jobs.values())
     assert jobs == {"adapt": 1, "adapted_query_features": 1, "query_matches": 1, "localize": 1, "evaluate": 1,
                     "adapted_validation_features": 1, "validation_matches": 1, "localize_validation": 1, "evaluate_validation": 1,
-                    "recall_table": 1, "validation_table": 1, "report_recall": 1, "report_training": 1, "all": 1}
+                    "recall_table": 1, "comparisons": 1, "validation_table": 1, "report_recall": 1, "report_training": 1,
+                    "all": 1}
 
 
 def test_shots_sweep_trains_on_the_subset_and_reuses_the_main_runs(run):

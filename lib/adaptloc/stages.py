@@ -341,6 +341,28 @@ def recall_table(*, inputs: list[Path], output: Path) -> Path:
     return write_csv(aggregate(inputs), output)
 
 
+def comparisons(*, errors: dict[str, list[Path]], pairs: list[list[str]], thresholds: list, table: Path,
+                markdown: Path) -> Path:
+    """Paired comparisons (adaptloc.comparison) of each (method, baseline) in `pairs` over
+    the same queries; `errors`: each method's errors.csv, one per training seed."""
+    import pandas as pd
+
+    from .comparison import compare, comparison_markdown
+    from .evaluation import write_csv
+    from .io.files import atomic_write
+
+    runs = {m: [pd.read_csv(p) for p in paths] for m, paths in errors.items()}
+    df = compare(runs, [tuple(p) for p in pairs], [tuple(t) for t in thresholds])
+    write_csv(df, table)
+    with atomic_write(markdown) as tmp:
+        tmp.write_text(comparison_markdown(df))
+    for row in df.itertuples():
+        logger.info("%s vs %s, %s at (%g m, %g°): %+.1f points [%+.1f, %+.1f], %d gained, %d lost, p = %.2g", row.method,
+                    row.baseline, row.condition, row.threshold_m, row.threshold_deg, row.difference, row.ci_low, row.ci_high,
+                    row.gained, row.lost, row.p_value)
+    return Path(table)
+
+
 def sweep_table(*, inputs: list[Path], columns: list[dict], sweep: str, table: Path, markdown: Path) -> Path:
     """A sweep's points in one table (CSV and Markdown)."""
     from .evaluation import write_csv
@@ -357,16 +379,17 @@ def sweep_table(*, inputs: list[Path], columns: list[dict], sweep: str, table: P
 
 # Report ---------------------------------------------------------------------------------------
 
-def report_recall(*, recall: Path, table: Path, bars: Path) -> Path:
-    """The recall table as Markdown and as bars."""
+def report_recall(*, recall: Path, comparisons: Path, table: Path, bars: Path) -> Path:
+    """The recall table as Markdown, followed by the paired comparisons, and as bars."""
     import pandas as pd
 
+    from .comparison import comparison_markdown
     from .io.files import atomic_write
     from .report import recall_bars, recall_markdown
 
     df = pd.read_csv(recall)
     with atomic_write(table) as tmp:
-        tmp.write_text(recall_markdown(df))
+        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons)))
     recall_bars(df, bars)
     return Path(table)
 

@@ -5,6 +5,7 @@ from pathlib import Path
 from adaptloc import methods as method_options
 from adaptloc.datasets.manifest import fingerprint
 from adaptloc.shards import shard_names
+from adaptloc.comparison import default_pairs
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
 
 DATASETS = config["datasets"]
@@ -134,7 +135,8 @@ SHOWN = "ours" if "ours" in TRAINED else (TRAINED[0] if TRAINED else None)
 def report_targets(datasets):
     out = []
     for d in datasets:
-        out += [f"results/{d}/recall.csv", f"results/{d}/validation.csv", f"results/{d}/report/recall.md", f"results/{d}/report/recall.png"]
+        out += [f"results/{d}/recall.csv", f"results/{d}/comparisons.csv", f"results/{d}/validation.csv",
+                f"results/{d}/report/recall.md", f"results/{d}/report/recall.png"]
         if SHOWN and "pretrained" in MAIN_METHODS:
             out += [f"results/{d}/report/training_curves.png", f"results/{d}/report/matches.png"]
     return out
@@ -145,3 +147,26 @@ def sweep_inputs(w):
     d = DATASETS[w.dataset]
     points = sweep_points(w.sweep, MAIN_METHODS, config["sweeps"], config["training"][d["backbone"]]["seed"], d["split"]["n_train"])
     return [(f"results/{w.dataset}/{m}/recall.csv", columns) for m, columns in points]
+
+
+def comparison_errors(w):
+    """Method -> its errors.csv: the main methods, once each."""
+    return {m: [f"results/{w.dataset}/{m}/errors.csv"] for m in MAIN_METHODS}
+
+
+def seeds_comparison_errors(w):
+    """Method -> its errors.csv at every seed of the seeds sweep (untrained methods once)."""
+    d = DATASETS[w.dataset]
+    points = sweep_points("seeds", MAIN_METHODS, config["sweeps"], config["training"][d["backbone"]]["seed"], d["split"]["n_train"])
+    out = {}
+    for point, columns in points:
+        out.setdefault(columns.get("method", point), []).append(f"results/{w.dataset}/{point}/errors.csv")
+    return out
+
+
+def flat(errors):
+    """The files of an errors dict, as an input list."""
+    return lambda w: [path for paths in errors(w).values() for path in paths]
+
+
+COMPARED = [list(p) for p in default_pairs(list(MAIN_METHODS))]

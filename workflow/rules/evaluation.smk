@@ -70,6 +70,42 @@ rule recall_table:
         "../scripts/recall_table.py"
 
 
+# Paired comparisons over the same test queries: each method against the starting network,
+# ours against finetune (adaptloc.comparison); comparisons_seeds pairs by query and seed.
+rule comparisons:
+    input:
+        flat(comparison_errors),
+    output:
+        table=report("results/{dataset}/comparisons.csv", caption="../report/comparisons.rst", category="Recall"),
+        markdown="results/{dataset}/report/comparisons.md",
+    params:
+        errors=comparison_errors,
+        pairs=COMPARED,
+        thresholds=config["evaluation"]["thresholds"],
+    log:
+        "results/{dataset}/logs/comparisons.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/comparisons.py"
+
+
+use rule comparisons as comparisons_seeds with:
+    input:
+        flat(seeds_comparison_errors),
+    output:
+        table=report("results/{dataset}/seeds_comparisons.csv", caption="../report/comparisons.rst", category="Sweeps"),
+        markdown="results/{dataset}/report/seeds_comparisons.md",
+    params:
+        errors=seeds_comparison_errors,
+        pairs=COMPARED,
+        thresholds=config["evaluation"]["thresholds"],
+    log:
+        "results/{dataset}/logs/comparisons-seeds.log",
+
+
 rule sweep_table:
     input:
         lambda w: [path for path, _ in sweep_inputs(w)],

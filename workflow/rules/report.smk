@@ -3,7 +3,8 @@
 
 rule report_recall:
     input:
-        "results/{dataset}/recall.csv",
+        recall="results/{dataset}/recall.csv",
+        comparisons="results/{dataset}/comparisons.csv",
     output:
         table=report("results/{dataset}/report/recall.md", caption="../report/recall_table.rst", category="Recall"),
         bars=report("results/{dataset}/report/recall.png", caption="../report/recall_bars.rst", category="Recall"),
