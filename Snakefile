@@ -23,6 +23,7 @@ include: "workflow/rules/registration.smk"
 include: "workflow/rules/adaptation.smk"
 include: "workflow/rules/evaluation.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/online.smk"
 include: "workflow/rules/shards.smk"
 
 

@@ -56,17 +56,22 @@ methods:
   # Fine-tuning with the correspondence loss alone; detached scores: with the gradient
   # through the target score it discounts hard correspondences (docs/results.md).
   finetune: {losses: {corres: 1.0}, score_weights: detached}
-  # The paper's recipe as published: target-only negatives, score weights with gradient,
-  # lambda from the loss values, checkpoint by validation loss, SoftMatch on 1,024 detections.
-  paper:
-    losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}
-    negatives: target
-    score_weights: paper
-    weighting: paper
-    select_by: loss
-    max_detections: 1024
   # The recipe the validation images support (docs/results.md): the schema's defaults.
   ours: {losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}}
+
+# Sweeps, each its own target (results/{dataset}/{seeds,recipes,ablation,shots}.csv).
+sweeps:
+  # Other recipes beside the main table (recipes.csv). The paper's as published:
+  # target-only negatives, score weights with gradient, lambda from the loss values,
+  # checkpoint by validation loss, SoftMatch on 1,024 detections.
+  recipes:
+    paper:
+      losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}
+      negatives: target
+      score_weights: paper
+      weighting: paper
+      select_by: loss
+      max_detections: 1024
 
 # Adaptation (Adam, batches of image pairs at full resolution). The paper's lr 1e-5 is
 # for D2-Net's conv4_3; XFeat's block_fusion needs about 1e-4 (docs/design.md, "Pilot").

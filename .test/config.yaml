@@ -31,3 +31,16 @@ training:
   val_every: 3
   batch_size: 4
 sweeps: {seeds: [0], ablation: {}, shots: [4], shots_method: ours}
+# Two rounds over the 3 night test queries; the 320×240 images give few inliers. The
+# zero-shot stream (estimated labels, pseudo-validation) and the oracle (few-shot start,
+# ground-truth labels) between them take every path of the online stages.
+online:
+  rounds: 2
+  steps: 4
+  seeds: [0]
+  min_inliers: 8
+  agreement: [1.0, 5.0]
+  pseudo_validation: 0.5
+  streams:
+    online-zero: {start: pretrained}
+    online-oracle: {start: ours, labels: ground_truth}

@@ -72,7 +72,7 @@ def measure(config: dict, name: str, method: str, split: str, matcher: str, rest
     stages.localize(dataset=dataset, method=method, split=split_file, splits=[role], features=features,
                     matches=tmp / f"{tag}.h5", pairs=pairs, db=db, model=model, options=localization, shard=None,
                     poses=tmp / f"{tag}.txt", log=tmp / f"{tag}-log.h5")
-    stages.evaluate(dataset=dataset, method=method, split=split_file, splits=[role], poses=tmp / f"{tag}.txt",
+    stages.evaluate(dataset=dataset, method=method, split=split_file, splits=[role], conditions=None, poses=tmp / f"{tag}.txt",
                     thresholds=config["evaluation"]["thresholds"], recall=tmp / f"{tag}.csv", errors=tmp / f"{tag}-errors.csv")
     recall = pd.read_csv(tmp / f"{tag}.csv")
     night = recall[recall.condition != "day"].sort_values("threshold_m")

@@ -161,3 +161,33 @@ def test_sharded_stages_write_the_same_bytes(run, tmp_path):
     for key, value in log.items():
         if not key.endswith("/seconds"):
             assert np.array_equal(sharded_log[key], value), key
+
+
+def test_online_streams_score_on_arrival_and_rerun_from_the_round_an_option_changes(run):
+    work, cfg = run
+    r = snakemake(work, cfg, "results/tiny/online.csv", dry_run=False)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    online = pd.read_csv(work / "results" / "tiny" / "online.csv")
+    assert {"online-zero", "online-zero after", "online-oracle", "online-oracle after", "pretrained", "ours"} == set(online.method)
+    arrival = online[online.scored == "on arrival"]
+    assert set(arrival.condition) == {"night"} and (arrival.n_queries == 3).all()
+    assert set(online[online.scored == "after the stream"].condition) == {"day", "night"}
+    for stream in ("online-zero", "online-oracle"):
+        rounds = pd.read_csv(work / "results" / "tiny" / "online" / stream / "rounds.csv")
+        assert list(rounds["round"]) == [1, 2] and list(rounds.queries) == [2, 1]
+        assert (rounds.accepted <= rounds.localized).all()
+        poses = (work / "results" / "tiny" / "online" / stream / "poses.txt").read_text().split("\n")
+        assert len([line for line in poses if line]) <= 3
+    acceptance = pd.read_csv(work / "results" / "tiny" / "online" / "online-zero" / "round1" / "night" / "acceptance.csv")
+    assert set(acceptance.role.dropna()) <= {"train", "val"}
+    assert "Paired differences" in (work / "results" / "tiny" / "report" / "online.md").read_text()
+
+    config = yaml.safe_load(cfg.read_text())
+    config["online"]["steps"] = 5
+    changed = write_config(work / "online-steps.yaml", config)
+    r = snakemake(work, changed, "results/tiny/online.csv")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout + r.stderr
+    assert out.count("rule online_adapt:") == 4  # both rounds of both streams
+    assert "batch=round1" not in out and "round=1, condition=night" in out  # round 1's queries are not localized again
+    assert "rule adapt:" not in out and "rule query_matches:" not in out  # nothing upstream

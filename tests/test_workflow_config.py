@@ -18,17 +18,20 @@ def test_dry_run_of_the_demo_with_the_project_config(tmp_path):
 
 
 def test_sweeps_are_their_own_targets(tmp_path):
-    """`all` trains no sweep method (finetune, paper, ours); seeds.csv adds the two extra
-    seeds of each trained method; ablation.csv the four default loss combinations."""
+    """`all` trains the main table's methods only (finetune, ours); seeds.csv adds the two
+    extra seeds of each; recipes.csv the paper's recipe; ablation.csv the four default loss
+    combinations; online.csv the streams' rounds."""
     out = {}
-    for target in ("all", "results/demo/seeds.csv", "results/demo/ablation.csv"):
+    for target in ("all", "results/demo/seeds.csv", "results/demo/recipes.csv", "results/demo/ablation.csv",
+                   "results/demo/online.csv"):
         r = snakemake(tmp_path, PROJECT / "config.yaml", target)
         assert r.returncode == 0, r.stderr
         out[target] = r.stdout + r.stderr
-    assert out["all"].count("rule adapt:") == 3
-    assert out["results/demo/seeds.csv"].count("rule adapt:") == 9
+    assert out["all"].count("rule adapt:") == 2 and "rule online_" not in out["all"]
+    assert out["results/demo/seeds.csv"].count("rule adapt:") == 6
     assert "trained=ours-seed2," in out["results/demo/seeds.csv"] and "trained=ours-seed0," not in out["results/demo/seeds.csv"]
-    assert out["results/demo/ablation.csv"].count("rule adapt:") == 7
+    assert out["results/demo/recipes.csv"].count("rule adapt:") == 3 and "trained=paper," in out["results/demo/recipes.csv"]
+    assert out["results/demo/ablation.csv"].count("rule adapt:") == 6
     assert "trained=corres+vw_coral+cd_sos," in out["results/demo/ablation.csv"]
 
 
@@ -40,7 +43,7 @@ def test_dry_run_on_an_aachen_layout(tmp_path):
     out = r.stdout + r.stderr
     assert "rule generate_" not in out  # a real dataset is placed by the user, never generated
     assert out.count("rule reference_features:") == 2  # xfeat and sift
-    assert out.count("rule adapt:") == 3 and out.count("rule localize:") == 4  # finetune, paper, ours; + pretrained
+    assert out.count("rule adapt:") == 2 and out.count("rule localize:") == 3  # finetune, ours; + pretrained
 
 
 def test_missing_dataset_names_the_files_to_place(tmp_path):
@@ -90,3 +93,20 @@ def test_a_script_run_by_snakemake_may_import_pycolmap_first_and_write_a_png(tmp
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_online_rounds_are_jobs_and_the_zero_shot_stream_needs_no_sift(tmp_path):
+    """Each round of each stream is its own jobs; a stream from the pretrained network reads
+    no labelled image, so its DAG has no SIFT model and no registration."""
+    r = snakemake(tmp_path, PROJECT / "config.yaml", "results/demo/online.csv")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout + r.stderr
+    # 3 streams × 3 seeds × 4 rounds, each condition's update after each round.
+    assert out.count("rule online_adapt:") == 36 and out.count("rule online_labels:") == 36
+    assert out.count("rule online_localize:") == 45  # 4 rounds + after, per stream and seed
+    assert "wildcards: dataset=demo, stream=online-zero-seed2, round=4, condition=night" in out
+    r = snakemake(tmp_path, PROJECT / "config.yaml", "results/demo/online/online-zero/rounds.csv")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout + r.stderr
+    assert "rule online_adapt:" in out
+    assert "rule registration:" not in out and "backbone=sift" not in out and "rule adapt:" not in out

@@ -1,7 +1,9 @@
-"""The adaptation stages' work: the loss statistics under the starting network, and the
-training of one method for one target condition, from the files earlier stages wrote."""
+"""The adaptation stages' work: the loss statistics under the starting network, the
+training of one method for one target condition, and one update of an online stream,
+from the files earlier stages wrote."""
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 import pandas as pd
@@ -15,7 +17,12 @@ from .losses import LOSSES
 from .methods import MethodSpec
 from .splits import read_split
 from .sweeps import shot_subset
-from .training import LossOptions, LossStatistics, TargetCache, TrainingOptions, load_pairs, loss_statistics, resolve_weights, train
+from .training import (LossOptions, LossStatistics, TargetCache, TrainingOptions, load_pairs, loss_statistics,
+                       resolve_weights, train, write_log)
+
+# The training options the losses read (LossOptions' fields).
+LOSS_OPTION_KEYS = {f.name for f in fields(LossOptions)} - {"max_keypoints"}
+
 
 def _prepare(dataset: dict, backbone_name: str, backbone_options: dict, device: str, correspondences: Path, features: Path,
              training: dict, split: Path | None):
@@ -89,3 +96,49 @@ def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method
     provenance = dict(configured_weights=dict(method.weights), weighting=weighting, backbone_options=dict(backbone_options),
                       correspondences=str(correspondences), shots=method.shots)
     return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, provenance)
+
+
+def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str, seed: int,
+                steps: int, previous: Path | None, rounds: list[Path], fewshot: Path | None, features: Path, model: Path,
+                log: Path) -> Path:
+    """One online update (adaptloc.online): train on from the `previous` checkpoint (None:
+    the starting network) on every accepted image of `rounds` (their pseudo-label
+    correspondences) and the `fewshot` correspondences, with `method`'s losses and options
+    at `seed` for `steps` steps. The loss weights are the previous checkpoint's (a few-shot
+    method's λ, fixed for the stream); a stream that starts untrained measures them once,
+    at its first update, under the starting network. Without training or validation
+    pairs the previous network is kept and re-saved, saying why."""
+    from .training import load_trainable, save_trainable, trainable_state
+
+    ds = load_dataset(**dataset)
+    net = build_backbone(backbone, backbone_options, device)
+    meta = load_trainable(net, previous) if previous else {}
+    pairs = [p for path in rounds for p in read_correspondences(path)]
+    if fewshot:
+        pairs += read_correspondences(fewshot)
+    training = dict(method.training, seed=seed, steps=steps)
+    train_targets = {p.target for p in pairs if p.split == "train"}
+    val_targets = {p.target for p in pairs if p.split == "val"}
+    provenance = dict(method=method.name, previous=str(previous) if previous else None, rounds=[str(r) for r in rounds],
+                      fewshot=str(fewshot) if fewshot else None, train_images=len(train_targets),
+                      val_images=len(val_targets), backbone_options=dict(backbone_options))
+    if not train_targets or not val_targets:
+        why = "no accepted image to train on yet" if not train_targets else "no validation image yet"
+        logger.warning("online update: %s; the previous network is kept", why)
+        save_trainable(model, net.name, trainable_state(net), dict(provenance, trained=False, reason=why, step=0,
+                                                                    weights=meta.get("weights")))
+        write_log([], log)
+        return Path(model)
+    cache = TargetCache(net, ds.image_root, sorted(train_targets | val_targets))
+    train_pairs = load_pairs([p for p in pairs if p.split == "train"], features, cache, net.device)
+    val_pairs = load_pairs([p for p in pairs if p.split == "val"], features, cache, net.device)
+    logger.info("online update: %d training pairs of %d images, %d validation pairs of %d images",
+                len(train_pairs), len(train_targets), len(val_pairs), len(val_targets))
+    lambdas = meta.get("weights")
+    if not lambdas:
+        stats = loss_statistics(net, train_pairs, cache, LossOptions.from_options(
+            {k: v for k, v in training.items() if k in LOSS_OPTION_KEYS}, backbone_options["max_keypoints"]))
+        lambdas = resolve_weights(method.weights, stats, training["weighting"])
+    logger.info("loss weights: %s", ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
+    opts = TrainingOptions.from_options(training, backbone_options["max_keypoints"])
+    return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, dict(provenance, trained=True))

@@ -86,9 +86,15 @@ def estimate_pose(
 ) -> PoseEstimate:
     """Pose of a query with N×2 `keypoints` (hloc pixel convention) from its matches
     (M×2 query/reference keypoint indices) to each reference image."""
+    kp_idx, pids = correspondences_2d3d(matches_by_ref, index)
+    return estimate_pose_from(camera, keypoints, kp_idx, pids, index, ransac_max_error, seed)
+
+
+def estimate_pose_from(camera: Camera, keypoints: np.ndarray, kp_idx: np.ndarray, pids: np.ndarray, index: MapIndex,
+                       ransac_max_error: float = 12.0, seed: int = 0) -> PoseEstimate:
+    """Pose from given 2D–3D correspondences (query keypoint index, 3D point id)."""
     import pycolmap
 
-    kp_idx, pids = correspondences_2d3d(matches_by_ref, index)
     empty = PoseEstimate(None, 0, len(kp_idx), kp_idx, pids, np.zeros(len(kp_idx), bool))
     if len(kp_idx) < 4:
         return empty

@@ -320,16 +320,18 @@ def gather_localization(*, poses_parts: list[Path], log_parts: list[Path], poses
     return gather(list(zip(poses_parts, log_parts)), poses, log)
 
 
-def evaluate(*, dataset: dict, method: str, split: Path, splits: list[str], poses: Path, thresholds: list, recall: Path,
-             errors: Path) -> Path:
-    """Pose recall of one method's queries in the roles `splits` at each threshold, and
-    the per-query errors."""
+def evaluate(*, dataset: dict, method: str, split: Path, splits: list[str], conditions: list[str] | None, poses: Path,
+             thresholds: list, recall: Path, errors: Path) -> Path:
+    """Pose recall of one method's queries in the roles `splits` (of `conditions`; None:
+    all) at each threshold, and the per-query errors."""
     from .evaluation import method_recall, write_csv
     from .io.poses import read_poses
 
     ds = load_dataset(**dataset)
-    table, per_query = method_recall(method, ds, evaluation_queries(read_split(split), splits), read_poses(poses),
-                                     [tuple(t) for t in thresholds])
+    names = evaluation_queries(read_split(split), splits)
+    if conditions is not None:
+        names = {c: v for c, v in names.items() if c in conditions}
+    table, per_query = method_recall(method, ds, names, read_poses(poses), [tuple(t) for t in thresholds])
     write_csv(per_query, errors)
     return write_csv(table, recall)
 
@@ -408,3 +410,179 @@ def report_training(*, dataset: dict, logs: dict[str, Path], shown: str, split: 
                         features_after=features_after, db=db, model=model, output=matches)
     logger.info("report figures: %s, %s", curves, matches)
     return Path(curves)
+
+
+# Online adaptation from the query stream (adaptloc.online) -----------------------------------
+# `batch` is 'round{r}' (the r-th chunk of every target condition's stream) or 'after'
+# (every test query, re-localized with the final networks).
+
+def _batch_names(dataset: dict, split: Path, stream: dict, batch: str) -> dict[str, list[str]]:
+    from .online import read_order, round_names
+
+    return round_names(read_split(split), dataset["target_conditions"], stream["rounds"], stream["order_seed"],
+                       read_order(stream["order"]), batch)
+
+
+def online_features(*, dataset: dict, split: Path, stream: dict, batch: str, backbone: str, options: dict, device: str,
+                    models: list[Path], threads: int, output: Path) -> Path:
+    """Features of one batch's queries, each condition's with the stream's current network
+    (`models`, one per target condition; none: the starting network is the pretrained one)."""
+    _torch_threads(threads)
+    from .backbones import build_extractor
+    from .features import extract_adapted, extract_features
+
+    names = _batch_names(dataset, split, stream, batch)
+    attrs = dict(dataset=dataset["name"], images=f"online {batch}", method=stream["name"], options=dict(options))
+    if models:
+        return extract_adapted(dataset=dataset, backbone=backbone, options=options, device=device, names=names,
+                               models=dict(zip(dataset["target_conditions"], models)), output=output, attrs=attrs)
+    ds = load_dataset(**dataset)
+    return extract_features(build_extractor(backbone, options, device), ds.image_root, [n for v in names.values() for n in v],
+                            output, attrs=attrs)
+
+
+def online_matches(*, queries: Path, db: Path, pairs: Path, split: Path, dataset: dict, stream: dict, batch: str,
+                   num_pairs: int, min_similarity: float, matcher: str, device: str, threads: int, output: Path) -> Path:
+    """Matches of one batch's queries to their top `num_pairs` retrieved reference images."""
+    _torch_threads(threads)
+    from .backbones import resolve_device
+    from .matching import match_features
+    from .pairs import top_pairs
+
+    names = {n for v in _batch_names(dataset, split, stream, batch).values() for n in v}
+    return match_features(queries, top_pairs(read_pairs(pairs), names, num_pairs), output, method=matcher,
+                          min_similarity=min_similarity, device=resolve_device(device), features_path1=db,
+                          attrs=dict(method=stream["name"], batch=batch, pairs=str(pairs), num_pairs=num_pairs))
+
+
+def online_localize(*, dataset: dict, split: Path, stream: dict, batch: str, features: Path, matches: Path, pairs: Path,
+                    db: Path, model: Path, options: dict, poses: Path, log: Path) -> Path:
+    """Poses of one batch's queries against the fixed map (submission file, per-query log)."""
+    from .localization import run_localization
+    from .pairs import pairs_by_query
+
+    ds = load_dataset(**dataset)
+    names = [n for v in _batch_names(dataset, split, stream, batch).values() for n in v]
+    run_localization(ds, names, pairs_by_query(read_pairs(pairs), options["num_pairs"]), features, matches, db, model,
+                     options, poses, log, attrs=dict(dataset=ds.name, method=stream["name"], batch=batch, options=options))
+    return Path(poses)
+
+
+def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, round: int, features: Path, matches: Path,
+                  pairs: Path, poses: Path, localization: Path, model: Path, db: Path, vocabulary: Path,
+                  num_pairs: int, ransac_max_error: float, options: dict, acceptance: Path, correspondences: Path) -> Path:
+    """The acceptance rule on one round's queries of `condition` (acceptance CSV) and the
+    pseudo-label correspondences of the accepted ones (the few-shot correspondences' file
+    layout, each image's role as its split)."""
+    from .correspondences import build_correspondences, write_correspondences
+    from .online import accept_round, label_targets, write_acceptance
+    from .pairs import pairs_by_query
+    from .vocabulary import read_vocabulary
+
+    ds = load_dataset(**dataset)
+    names = _batch_names(dataset, split, stream, f"round{round}")[condition]
+    rows = accept_round(ds, names, condition, round, pairs_by_query(read_pairs(pairs), num_pairs), features, matches, poses,
+                        localization, model, min_inliers=stream["min_inliers"], agreement=tuple(stream["agreement"]),
+                        ransac_max_error=ransac_max_error, pseudo_validation=stream["pseudo_validation"],
+                        seed=stream["order_seed"])
+    write_acceptance(rows, acceptance)
+    targets = label_targets(ds, rows, poses, stream["labels"])
+    found = build_correspondences(targets, model, {v.name: v.pose for v in ds.references}, db, read_vocabulary(vocabulary),
+                                  **options) if targets else []
+    write_correspondences(found, targets, correspondences,
+                          attrs=dict(dataset=ds.name, condition=condition, stream=stream["name"], round=round,
+                                     labels=stream["labels"], options=options))
+    return Path(correspondences)
+
+
+def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict, stream: dict, device: str,
+                 previous: Path | None, rounds: list[Path], fewshot: Path | None, features: Path, threads: int, model: Path,
+                 log: Path) -> Path:
+    """One update of the stream after a round (adaptloc.adaptation.train_round)."""
+    _torch_threads(threads)
+    from .adaptation import train_round
+    from .methods import MethodSpec
+
+    return train_round(dataset=dataset, backbone=backbone, backbone_options=backbone_options,
+                       method=MethodSpec.from_param(method), device=device, seed=stream["seed"], steps=stream["steps"],
+                       previous=previous, rounds=rounds, fewshot=fewshot, features=features, model=model, log=log)
+
+
+def online_poses(*, parts: list[Path], output: Path) -> Path:
+    """The rounds' poses in one submission file: each query with the pose it got on arrival."""
+    from .io.poses import read_poses, write_poses
+
+    poses = {}
+    for p in parts:
+        poses |= read_poses(p)
+    return write_poses(poses, output)
+
+
+def online_rounds(*, stream: dict, acceptance: list[Path], logs: list[Path], models: list[Path], errors: Path,
+                  thresholds: list, output: Path) -> Path:
+    """The round table of a stream: per condition and round, queries localized, accepted
+    (right / wrong against ground truth where known: the log's only use of it), what the
+    update kept, and the round's recall on arrival (from the stream's errors.csv)."""
+    import pandas as pd
+
+    from .evaluation import write_csv
+    from .io.checkpoints import load_checkpoint
+    from .online import read_acceptance, round_row
+
+    per_query = pd.read_csv(errors)
+    rows = []
+    for acc, log, model in zip(acceptance, logs, models):
+        df = read_acceptance(acc)
+        meta = {k: v for k, v in load_checkpoint(model, keys=("state_dict",)).items() if k != "state_dict"}
+        row = round_row(stream["name"], str(df.condition.iloc[0]), int(df["round"].iloc[0]), df, log, meta)
+        mine = per_query[per_query.name.isin(df.name)]
+        for t, d in thresholds:
+            ok = (mine.position_error_m <= t) & (mine.rotation_error_deg <= d)
+            row[f"recall_{t:g}m_{d:g}deg"] = 100.0 * ok.mean() if mine.position_error_m.notna().any() else float("nan")
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    if not table.accepted.sum():
+        logger.warning("stream %s accepted no query in any round: its poses are the starting network's (%s); "
+                       "lower online.min_inliers or widen online.agreement", stream["name"], stream["start"])
+    return write_csv(table, output)
+
+
+def online_table(*, runs: list[dict], pairs: list[list[str]], rounds: list[Path], thresholds: list, table: Path,
+                 comparisons: Path, markdown: Path) -> Path:
+    """The online streams beside the methods they start from: recall (online.csv, the
+    recall.csv columns with `scored` and `seed`), paired comparisons over the same queries
+    and seeds (online_comparisons.csv), and the report (mean ± std over seeds, the paired
+    differences, each stream's round table)."""
+    import pandas as pd
+
+    from .comparison import compare, comparison_markdown
+    from .evaluation import RECALL_COLUMNS, write_csv
+    from .io.files import atomic_write
+    from .sweeps import sweep_markdown
+
+    recall = pd.concat([pd.read_csv(r["recall"])[RECALL_COLUMNS].assign(method=r["label"], scored=r["scored"], seed=r["seed"])
+                        for r in runs], ignore_index=True)
+    recall = recall[["method", "scored", "seed", *RECALL_COLUMNS[1:]]]
+    write_csv(recall, table)
+    errors: dict[str, list] = {}
+    for r in sorted(runs, key=lambda r: (r["label"], r["seed"] if r["seed"] is not None else -1)):
+        errors.setdefault(r["label"], []).append(pd.read_csv(r["errors"]))
+    paired = compare(errors, [tuple(p) for p in pairs], [tuple(t) for t in thresholds])
+    write_csv(paired, comparisons)
+    parts = ["## Recall\n", sweep_markdown(recall.drop(columns="seed"), ["method", "scored"]),
+             "\n## Paired differences\n", comparison_markdown(paired), "\n## Rounds\n"]
+    for path in rounds:
+        df = pd.read_csv(path)
+        parts.append(f"\n### {df.stream.iloc[0]}\n\n" + _markdown_table(df.drop(columns="stream")))
+    with atomic_write(markdown) as tmp:
+        tmp.write_text("\n".join(parts))
+    return Path(table)
+
+
+def _markdown_table(df) -> str:
+    def fmt(v):
+        return "–" if v != v else (f"{v:.3g}" if isinstance(v, float) else str(v))
+
+    lines = ["| " + " | ".join(df.columns) + " |", "|" + " --- |" * len(df.columns)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"

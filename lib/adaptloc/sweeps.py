@@ -1,5 +1,6 @@
-"""Experiment sweeps: the training seeds of the main table, the loss ablation (paper's
-Table 5) and the number of training images (paper's Table 3).
+"""Experiment sweeps: the training seeds of the main table, other recipes beside it (the
+paper's as published), the loss ablation (paper's Table 5) and the number of training
+images (paper's Table 3).
 
 Each sweep point is a method of its own (a name, loss weights and overrides), trained and
 evaluated by the same stages as the main methods; a sweep's table gathers their recall
@@ -14,7 +15,7 @@ import pandas as pd
 
 from .evaluation import RECALL_COLUMNS
 
-SWEEPS = ("seeds", "ablation", "shots")
+SWEEPS = ("seeds", "recipes", "ablation", "shots")
 
 
 def normalize_methods(methods: dict[str, dict]) -> dict[str, dict]:
@@ -28,12 +29,13 @@ def trained(methods: dict[str, dict]) -> list[str]:
 
 def sweep_methods(methods: dict[str, dict], sweeps: dict) -> dict[str, dict]:
     """The methods the sweeps add, by name: '{m}-seed{s}' for every trained method and seed,
-    the ablation entries, and '{shots_method}-shots{n}'."""
+    the recipes and ablation entries, and '{shots_method}-shots{n}'."""
     methods = normalize_methods(methods)
     out = {}
     for m in trained(methods):
         for s in sweeps.get("seeds", []):
             out[f"{m}-seed{s}"] = {**methods[m], "seed": s}
+    out |= normalize_methods(sweeps.get("recipes", {}))
     out |= normalize_methods(sweeps.get("ablation", {}))
     base = sweeps.get("shots_method")
     if sweeps.get("shots") and base not in methods:
@@ -60,6 +62,8 @@ def sweep_points(sweep: str, methods: dict[str, dict], sweeps: dict, base_seed: 
             own = methods[m].get("seed", base_seed)
             points += [(m if s == own else f"{m}-seed{s}", {"method": m, "seed": s}) for s in sweeps["seeds"]]
         return points
+    if sweep == "recipes":
+        return [(m, {}) for m in methods | normalize_methods(sweeps["recipes"])]
     if sweep == "ablation":
         everything = methods | normalize_methods(sweeps["ablation"])
         return [(m, {"losses": losses_label(c)}) for m, c in everything.items()]
@@ -112,7 +116,7 @@ def sweep_markdown(table: pd.DataFrame, key: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-SWEEP_KEYS = {"seeds": ["method"], "ablation": ["method", "losses"], "shots": ["method", "shots"]}
+SWEEP_KEYS = {"seeds": ["method"], "recipes": ["method"], "ablation": ["method", "losses"], "shots": ["method", "shots"]}
 
 
 def shot_subset(train_names: list[str], shots: int, seed: int) -> list[str]:

@@ -413,7 +413,7 @@ def train(backbone: Backbone, train_pairs: list[Pair], val_pairs: list[Pair], ca
             # Snakemake deletes a failed job's outputs: keep the best checkpoint so far beside them.
             kept = model_path.with_name("last_good.pt")
             keep_best(kept)
-            _write_log(rows, log_path.with_name("last_good_training_log.csv"))
+            write_log(rows, log_path.with_name("last_good_training_log.csv"))
             raise TrainingError(f"non-finite loss {', '.join(bad)} at step {step}; the checkpoint of step {best_step} is kept in {kept}")
         optimizer.zero_grad()
         total.backward()
@@ -429,13 +429,13 @@ def train(backbone: Backbone, train_pairs: list[Pair], val_pairs: list[Pair], ca
                 logger.info("no better %s for %d validations: stopping at step %d", opts.select_by, since, step)
                 break
     keep_best(model_path)
-    _write_log(rows, log_path)
+    write_log(rows, log_path)
     logger.info("kept step %d of %d by %s (step 0 = the starting network): val loss %.5f, %.1f correct matches per pair",
                 best_step, opts.steps, opts.select_by, best_values["total"], best_values["matches"])
     return model_path
 
 
-def _write_log(rows: list[dict], path: Path) -> None:
+def write_log(rows: list[dict], path: Path) -> None:
     with atomic_write(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, LOG_COLUMNS, restval="")
         w.writeheader()

@@ -4,6 +4,7 @@ from pathlib import Path
 
 from adaptloc import methods as method_options
 from adaptloc.datasets.manifest import fingerprint
+from adaptloc.online import check_stream_order, resolve_streams
 from adaptloc.shards import shard_names
 from adaptloc.comparison import default_pairs
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
@@ -20,6 +21,12 @@ METHODS = MAIN_METHODS | sweep_methods(MAIN_METHODS, config["sweeps"])
 # statistics its 'auto' weights read: file name -> the options they are measured with.
 SPECS = {d: method_options.method_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
 STATISTICS = {d: method_options.statistics_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
+# Per dataset: the online streams at every seed (adaptloc.online.Stream); a given stream
+# order is checked against each dataset's split where one is written already.
+ONLINE = config["online"]
+STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]["seed"]) for d, c in DATASETS.items()}
+for _d, _c in DATASETS.items():
+    check_stream_order(ONLINE, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
 
 
 wildcard_constraints:
@@ -32,6 +39,9 @@ wildcard_constraints:
     shots=r"\d+",
     part="reference|queries",
     shard=r"\d+-of-\d+",
+    stream="|".join(sorted({re.escape(s) for streams in STREAMS.values() for s in streams})) or "no-stream",
+    batch=r"round\d+|after",
+    round=r"\d+",
     statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups})) or "no-statistics",
 
 
@@ -170,3 +180,95 @@ def flat(errors):
 
 
 COMPARED = [list(p) for p in default_pairs(list(MAIN_METHODS))]
+
+
+# Online adaptation -----------------------------------------------------------------------------
+
+
+def stream_param(*keys):
+    """The stream's options a rule reads (only those, so that changing one reruns only the
+    rounds that depend on it): its name and start always, then `keys` of online.* or of
+    the resolved stream (seed, labels)."""
+
+    def param(w):
+        s = STREAMS[w.dataset][w.stream]
+        own = dict(seed=s.seed, labels=s.labels)
+        return dict(name=s.name, start=s.start, **{k: own[k] if k in own else ONLINE[k] for k in keys})
+
+    return param
+
+
+NAMES = ("rounds", "order_seed", "order")  # what a batch's queries depend on
+
+
+def stream_models(w, before: int):
+    """Each target condition's model after round `before` (0: the start method's; none
+    when it is the pretrained network)."""
+    s, conditions = STREAMS[w.dataset][w.stream], DATASETS[w.dataset]["target_conditions"]
+    if before == 0:
+        return [f"results/{w.dataset}/adaptation/{s.start}/{c}/model.pt" for c in conditions] if s.start_trained else []
+    return [f"results/{w.dataset}/online/{w.stream}/round{before}/{c}/model.pt" for c in conditions]
+
+
+def batch_models(w):
+    """The networks a batch is localized with: round r's, those kept after round r − 1;
+    'after', the final ones."""
+    return stream_models(w, ONLINE["rounds"] if w.batch == "after" else int(w.batch.removeprefix("round")) - 1)
+
+
+def previous_model(w):
+    before = int(w.round) - 1
+    if before == 0 and not STREAMS[w.dataset][w.stream].start_trained:
+        return []
+    return [m for m in stream_models(w, before) if f"/{w.condition}/" in m]
+
+
+def replayed_labels(w):
+    """The pseudo-label correspondences of every round so far (replay)."""
+    return [f"results/{w.dataset}/online/{w.stream}/round{r}/{w.condition}/correspondences.h5" for r in range(1, int(w.round) + 1)]
+
+
+def fewshot_labels(w):
+    """The few-shot correspondences, where the stream starts from a few-shot method."""
+    return [f"results/{w.dataset}/correspondences/{w.condition}.h5"] if STREAMS[w.dataset][w.stream].start_trained else []
+
+
+def stream_rounds(w, name):
+    """A file of every round and target condition of the stream, round by round."""
+    conditions = DATASETS[w.dataset]["target_conditions"]
+    return [f"results/{w.dataset}/online/{w.stream}/round{r}/{c}/{name}" for r in range(1, ONLINE["rounds"] + 1) for c in conditions]
+
+
+def stream_family(name):
+    """A stream's name without its seed suffix."""
+    return name if name in ONLINE["streams"] else re.sub(r"-seed\d+$", "", name)
+
+
+def online_runs(w):
+    """Every run of online.csv: the streams at each seed, on arrival and after the stream,
+    and the methods they start from at the same seeds."""
+    d, runs, starts = w.dataset, [], {}
+    for s in STREAMS[d].values():
+        family = stream_family(s.name)
+        base = f"results/{d}/online/{s.name}"
+        runs.append(dict(label=family, scored="on arrival", seed=s.seed, recall=f"{base}/recall.csv", errors=f"{base}/errors.csv"))
+        runs.append(dict(label=f"{family} after", scored="after the stream", seed=s.seed, recall=f"{base}/after/recall.csv",
+                         errors=f"{base}/after/errors.csv"))
+        start_family = ONLINE["streams"][family]["start"]
+        starts[(start_family, s.seed if s.start_trained else None)] = s.start
+    for (family, seed), method in starts.items():
+        runs.append(dict(label=family, scored="start", seed=seed, recall=f"results/{d}/{method}/recall.csv",
+                         errors=f"results/{d}/{method}/errors.csv"))
+    return runs
+
+
+def online_pairs(w):
+    """Each stream against its start method (on arrival and after), and against its oracle."""
+    out = []
+    for family, c in ONLINE["streams"].items():
+        out += [[family, c["start"]], [f"{family} after", c["start"]]]
+    oracles = {c["start"]: f for f, c in ONLINE["streams"].items() if c["labels"] == "ground_truth"}
+    for family, c in ONLINE["streams"].items():
+        if c["labels"] == "estimated" and c["start"] in oracles:
+            out.append([oracles[c["start"]], family])
+    return out

@@ -13,6 +13,8 @@ rule evaluate:
         dataset=dataset_params,
         thresholds=config["evaluation"]["thresholds"],
         splits=["test"],
+        conditions=None,
+        method=lambda w: w.method,
     log:
         "results/{dataset}/logs/evaluate-{method}.log",
     threads: 1
@@ -35,6 +37,8 @@ use rule evaluate as evaluate_validation with:
         dataset=dataset_params,
         thresholds=config["evaluation"]["thresholds"],
         splits=["val"],
+        conditions=None,
+        method=lambda w: w.method,
     log:
         "results/{dataset}/logs/evaluate-validation-{method}.log",
 

@@ -290,7 +290,7 @@ properties:
       min_inliers: {description: a pose with fewer inliers counts as not localized, type: integer, minimum: 0, default: 0}
       fallback: {description: "pose of a query that is not localized: none, or its top retrieved image's", enum: [none, top_retrieved], default: none}
   sweeps:
-    description: experiment sweeps, each its own target (results/{dataset}/{seeds,ablation,shots}.csv), not built by `all`
+    description: experiment sweeps, each its own target (results/{dataset}/{seeds,recipes,ablation,shots}.csv), not built by `all`
     type: object
     additionalProperties: false
     default: {}
@@ -300,6 +300,11 @@ properties:
         type: array
         items: {type: integer, minimum: 0}
         default: [0, 1, 2]
+      recipes:
+        description: other recipes beside the main table's methods, each a method of its own (recipes.csv); config.yaml holds the paper's as published
+        type: object
+        additionalProperties: {$ref: "#/$defs/method"}
+        default: {}
       ablation:
         description: loss combinations trained beside the methods (ablation.csv, paper's Table 5)
         type: object
@@ -318,6 +323,78 @@ properties:
         description: the method trained at each number of shots
         type: string
         default: ours
+  online:
+    description: >-
+      online adaptation from the query stream (docs/design.md, "Online adaptation"): each target condition's
+      test queries arrive in a seeded order, cut into rounds; round r localizes with the network kept after
+      round r - 1 and adds its accepted queries to the training data. Its own target, results/{dataset}/online.csv
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      rounds:
+        description: rounds the stream is cut into (4 rounds of 50 on the demo's 200 night test queries)
+        type: integer
+        minimum: 1
+        default: 4
+      order_seed:
+        description: seed of the stream's order (fixed with the benchmark, not a training seed)
+        type: integer
+        minimum: 0
+        default: 0
+      order:
+        description: a file listing the test queries in stream order, one name per line (null - the seeded order)
+        type: [string, "null"]
+        default: null
+      steps:
+        description: >-
+          training steps of each round's update, from the previous round's network: a third of a few-shot
+          training, so that a round costs less than one training plus one query chain
+        type: integer
+        minimum: 1
+        default: 100
+      min_inliers:
+        description: PnP inliers a query needs to be accepted (the registration's 15, as in the paper)
+        type: integer
+        minimum: 4
+        default: 15
+      agreement:
+        description: >-
+          (metres, degrees) within which the two poses of the split-half check must agree: the finest recall
+          threshold, so that an accepted pose is as good as what is scored
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        minItems: 2
+        maxItems: 2
+        default: [0.25, 2.0]
+      pseudo_validation:
+        description: >-
+          share of the accepted images that validates instead of training, for a stream without labelled
+          images (its label-free checkpoint rule); streams from a few-shot method validate on its validation images
+        type: number
+        minimum: 0
+        maximum: 1
+        default: 0.2
+      seeds:
+        description: training seeds of every stream ('{stream}-seed{s}' beside the backbone's own seed; each starts from its start method at that seed)
+        type: array
+        items: {type: integer, minimum: 0}
+        default: [0, 1, 2]
+      streams:
+        description: "name -> start: the method round 1 localizes with; method: whose losses and options the updates use; labels: estimated (the method) or ground_truth (the oracle ceiling)"
+        type: object
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [start]
+          properties:
+            start: {type: string}
+            method: {type: string, default: ours}
+            labels: {enum: [estimated, ground_truth], default: estimated}
+        default:
+          online: {start: ours, method: ours, labels: estimated}
+          online-zero: {start: pretrained, method: ours, labels: estimated}
+          online-oracle: {start: ours, method: ours, labels: ground_truth}
   evaluation:
     type: object
     additionalProperties: false

@@ -1,0 +1,134 @@
+"""Online adaptation from the query stream (adaptloc.online): the stream's order and
+rounds, the acceptance rule, pseudo-validation roles and the streams the config gives."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from adaptloc.camera import Camera
+from adaptloc.correspondences import project
+from adaptloc.geometry import Pose, qvec_to_rotmat
+from adaptloc.localization import MapIndex
+from adaptloc.online import (StreamError, accept, check_order_names, pseudo_role, resolve_streams, round_names,
+                             rounds_of, stream_order, stream_queries)
+from adaptloc.sweeps import normalize_methods, sweep_methods
+
+CAMERA = Camera("SIMPLE_PINHOLE", 640, 480, (500.0, 320.0, 240.0))
+
+
+def split_table(n_test=10):
+    rows = [(f"night/q{i:02d}.png", "night", "test") for i in range(n_test)]
+    rows += [(f"night/t{i}.png", "night", "train") for i in range(3)] + [("day/d0.png", "day", "test")]
+    return pd.DataFrame(rows, columns=["name", "condition", "split"])
+
+
+def test_the_order_is_seeded_and_keyed_by_name():
+    names = [f"q{i}" for i in range(20)]
+    order = stream_order(names, "night", 0)
+    assert sorted(order) == sorted(names) and order != names
+    assert stream_order(names[::-1], "night", 0) == order  # not the list's order
+    assert stream_order(names, "night", 1) != order
+    # An image's place relative to the others does not depend on which others are there.
+    assert [n for n in stream_order(names[:10], "night", 0)] == [n for n in order if n in names[:10]]
+
+
+def test_rounds_partition_the_stream():
+    chunks = rounds_of(list(range(10)), 4)
+    assert [len(c) for c in chunks] == [3, 3, 2, 2]
+    assert sum(chunks, []) == list(range(10))
+    with pytest.raises(StreamError, match="exceeds the 3 queries"):
+        rounds_of([1, 2, 3], 4)
+    with pytest.raises(StreamError, match="at least 1"):
+        rounds_of([1, 2, 3], 0)
+
+
+def test_round_names_and_after():
+    split = split_table()
+    r1 = round_names(split, ["night"], 2, 0, None, "round1")
+    r2 = round_names(split, ["night"], 2, 0, None, "round2")
+    assert set(r1) == {"night"} and len(r1["night"]) == len(r2["night"]) == 5
+    assert not set(r1["night"]) & set(r2["night"])
+    assert all(n.startswith("night/q") for n in r1["night"] + r2["night"])  # test queries only
+    after = round_names(split, ["night"], 2, 0, None, "after")
+    assert after == {"night": [f"night/q{i:02d}.png" for i in range(10)], "day": ["day/d0.png"]}
+
+
+def test_a_given_order_must_be_the_test_queries():
+    split = split_table(4)
+    order = [f"night/q{i:02d}.png" for i in (3, 1, 0, 2)]
+    assert stream_queries(split, "night", 2, 0, order) == [order[:2], order[2:]]
+    with pytest.raises(StreamError, match="night/t0.png"):
+        stream_queries(split, "night", 2, 0, order[:3] + ["night/t0.png"])
+    with pytest.raises(StreamError, match="leaves out test queries \\(night/q02.png"):
+        stream_queries(split, "night", 2, 0, order[:3])
+    with pytest.raises(StreamError, match="night/nope.png"):
+        check_order_names(order + ["night/nope.png"], set(split.name), "order.txt")
+
+
+def scene(n_points=400, seed=0):
+    """A camera looking at points 5-15 m ahead, one reference image observing them all."""
+    rng = np.random.default_rng(seed)
+    xyz = np.c_[rng.uniform(-6, 6, n_points), rng.uniform(-4, 4, n_points), rng.uniform(5, 15, n_points)]
+    angle = 0.1
+    pose = Pose(qvec_to_rotmat([np.cos(angle / 2), 0, np.sin(angle / 2), 0]), [0.3, -0.2, 0.5])
+    uv, _ = project(CAMERA, pose, xyz)
+    ids = np.arange(n_points, dtype=np.int64)
+    index = MapIndex({"ref.png": ids}, ids, xyz)
+    return pose, uv, index, rng
+
+
+def test_a_pose_the_matches_support_throughout_is_accepted():
+    pose, uv, index, rng = scene()
+    keypoints = uv + rng.normal(0, 0.5, uv.shape)
+    matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
+    ok, reason, (ia, ib, dt, dr) = accept(CAMERA, pose, keypoints, matches, index, min_inliers=15, num_inliers=400,
+                                          agreement=(0.25, 2.0), ransac_max_error=12.0, seed=0)
+    assert ok and reason == ""
+    assert ia > 150 and ib > 150 and dt < 0.25 and dr < 2.0
+
+
+def test_a_small_coincidental_consensus_is_rejected_by_the_halves():
+    """20 correspondences consistent with the pose among 380 random ones: enough inliers
+    for the first check, but each half holds ~10 of them, too few to find the pose again."""
+    pose, uv, index, rng = scene()
+    keypoints = uv.copy()
+    keypoints[20:] = np.c_[rng.uniform(0, 640, 380), rng.uniform(0, 480, 380)]
+    matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
+    ok, reason, _ = accept(CAMERA, pose, keypoints, matches, index, min_inliers=15, num_inliers=20,
+                           agreement=(0.25, 2.0), ransac_max_error=4.0, seed=0)
+    assert not ok and ("disagree" in reason or "no pose" in reason)
+
+
+def test_too_few_inliers_or_no_pose_is_rejected_before_the_halves():
+    pose, uv, index, _ = scene()
+    ok, reason, _ = accept(CAMERA, pose, uv, {}, index, min_inliers=15, num_inliers=14, agreement=(0.25, 2.0),
+                           ransac_max_error=12.0, seed=0)
+    assert not ok and reason == "14 inliers < 15"
+    ok, reason, _ = accept(CAMERA, None, uv, {}, index, min_inliers=15, num_inliers=0, agreement=(0.25, 2.0),
+                           ransac_max_error=12.0, seed=0)
+    assert not ok and reason == "not localized"
+
+
+def test_pseudo_validation_roles_are_fixed_by_name():
+    names = [f"q{i}" for i in range(2000)]
+    roles = [pseudo_role(n, 0.2, 0) for n in names]
+    assert 0.17 < roles.count("val") / len(roles) < 0.23
+    assert roles == [pseudo_role(n, 0.2, 0) for n in names]
+    assert {pseudo_role(n, 0.0, 0) for n in names} == {"train"}
+
+
+def test_streams_at_every_seed_start_from_the_same_seed():
+    methods = normalize_methods({"pretrained": {"losses": {}}, "ours": {"losses": {"corres": "auto"}}})
+    methods |= sweep_methods(methods, {"seeds": [0, 1]})
+    online = dict(seeds=[0, 1], streams={"online": dict(start="ours", method="ours", labels="estimated"),
+                                         "online-zero": dict(start="pretrained", method="ours", labels="estimated")})
+    streams = resolve_streams(online, methods, base_seed=0)
+    assert set(streams) == {"online", "online-seed1", "online-zero", "online-zero-seed1"}
+    assert streams["online-seed1"].start == "ours-seed1" and streams["online-seed1"].seed == 1
+    assert streams["online-zero-seed1"].start == "pretrained" and streams["online-zero-seed1"].validation == "pseudo"
+    assert streams["online"].validation == "fewshot"
+    with pytest.raises(StreamError, match="add 2 to sweeps.seeds"):
+        resolve_streams(dict(online, seeds=[2]), methods, base_seed=0)
+    with pytest.raises(StreamError, match="'nope' is not a method"):
+        resolve_streams(dict(online, streams={"x": dict(start="nope", method="ours", labels="estimated")}), methods, 0)
+    with pytest.raises(StreamError, match="trains nothing"):
+        resolve_streams(dict(online, streams={"x": dict(start="ours", method="pretrained", labels="estimated")}), methods, 0)
