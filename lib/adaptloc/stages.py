@@ -483,7 +483,9 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
     names = _batch_names(dataset, split, stream, f"round{round}")[condition]
     rows = accept_round(ds, names, condition, round, pairs_by_query(read_pairs(pairs), num_pairs), features, matches, poses,
                         localization, model, min_inliers=stream["min_inliers"], agreement=tuple(stream["agreement"]),
-                        ransac_max_error=ransac_max_error, pseudo_validation=stream["pseudo_validation"],
+                        ransac_max_error=ransac_max_error,
+                        # Streams from a few-shot method validate on its validation images: every accepted image trains.
+                        pseudo_validation=stream["pseudo_validation"] if stream["validation"] == "pseudo" else 0.0,
                         seed=stream["order_seed"])
     write_acceptance(rows, acceptance)
     targets = label_targets(ds, rows, poses, stream["labels"])

@@ -188,11 +188,11 @@ COMPARED = [list(p) for p in default_pairs(list(MAIN_METHODS))]
 def stream_param(*keys):
     """The stream's options a rule reads (only those, so that changing one reruns only the
     rounds that depend on it): its name and start always, then `keys` of online.* or of
-    the resolved stream (seed, labels)."""
+    the resolved stream (seed, labels, validation)."""
 
     def param(w):
         s = STREAMS[w.dataset][w.stream]
-        own = dict(seed=s.seed, labels=s.labels)
+        own = dict(seed=s.seed, labels=s.labels, validation=s.validation)
         return dict(name=s.name, start=s.start, **{k: own[k] if k in own else ONLINE[k] for k in keys})
 
     return param

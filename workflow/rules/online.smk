@@ -97,7 +97,7 @@ rule online_labels:
         correspondences="results/{dataset}/online/{stream}/round{round}/{condition}/correspondences.h5",
     params:
         dataset=dataset_params,
-        stream=stream_param(*NAMES, "min_inliers", "agreement", "pseudo_validation", "labels"),
+        stream=stream_param(*NAMES, "min_inliers", "agreement", "pseudo_validation", "labels", "validation"),
         num_pairs=config["localization"]["num_pairs"],
         ransac_max_error=config["localization"]["ransac_max_error"],
         options=config["correspondences"],
