@@ -15,9 +15,8 @@ TINY_CONFIG = PROJECT / ".test" / "config.yaml"
 
 
 def tiny_config() -> dict:
-    """.test/config.yaml as a dict. Tests write it out again with write_config, as every
-    config they change: a params dict whose key order differs between two runs (the file's
-    order against safe_dump's sorted one) reruns its jobs."""
+    """.test/config.yaml as a dict. Tests write it out again with write_config; its key order
+    does not matter (the rules pass dict params in one canonical form, adaptloc.config.canonical)."""
     return yaml.safe_load(TINY_CONFIG.read_text())
 
 

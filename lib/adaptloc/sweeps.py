@@ -13,6 +13,7 @@ from pathlib import Path
 import pandas as pd
 
 from .evaluation import RECALL_COLUMNS
+from .losses import LOSSES
 
 SWEEPS = ("seeds", "ablation", "shots")
 
@@ -47,7 +48,7 @@ def sweep_methods(methods: dict[str, dict], sweeps: dict) -> dict[str, dict]:
 
 
 def losses_label(method: dict) -> str:
-    return "+".join(method["losses"]) or "none"
+    return "+".join(n for n in LOSSES if n in method["losses"]) or "none"  # not the config's key order
 
 
 def sweep_points(sweep: str, methods: dict[str, dict], sweeps: dict, base_seed: int, n_train: int) -> list[tuple[str, dict]]:

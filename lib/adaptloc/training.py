@@ -264,6 +264,7 @@ def resolve_weights(weights: dict[str, float | str], statistics: dict[str, LossS
     unknown = [n for n in weights if n not in LOSSES]
     if unknown:
         raise ValueError(f"unknown loss {unknown[0]!r}; expected one of {LOSSES}")
+    weights = {n: weights[n] for n in LOSSES if n in weights}  # summed in this order, whatever the config's
     auto = [n for n, w in weights.items() if w == "auto"]
     if auto and statistics is None:
         raise ValueError(f"loss {auto[0]} has weight 'auto' but no loss statistics were given")

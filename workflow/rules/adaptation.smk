@@ -13,7 +13,7 @@ rule loss_statistics:
         dataset=dataset_params,
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
-        options=lambda w: STATISTICS[w.dataset][w.statistics],
+        options=lambda w: canonical(STATISTICS[w.dataset][w.statistics]),
         device=config["device"],
     log:
         "results/{dataset}/logs/loss_statistics-{statistics}-{condition}.log",
@@ -38,7 +38,7 @@ rule adapt:
         dataset=dataset_params,
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
-        method=lambda w: SPECS[w.dataset][w.trained].param(),
+        method=lambda w: canonical(SPECS[w.dataset][w.trained].param()),
         device=config["device"],
     log:
         "results/{dataset}/logs/adapt-{trained}-{condition}.log",

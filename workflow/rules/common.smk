@@ -3,6 +3,7 @@ import re
 from pathlib import Path
 
 from adaptloc import methods as method_options
+from adaptloc.config import canonical
 from adaptloc.datasets.manifest import fingerprint
 from adaptloc.shards import shard_names
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
@@ -37,7 +38,7 @@ wildcard_constraints:
 def dataset_params(wildcards):
     """What the adapter needs to load a dataset (its entry in config.yaml)."""
     c = DATASETS[wildcards.dataset]
-    return dict(name=wildcards.dataset, type=c["type"], root=c["root"], target_conditions=c["target_conditions"])
+    return canonical(dict(name=wildcards.dataset, type=c["type"], root=c["root"], target_conditions=c["target_conditions"]))
 
 
 def dataset_files(wildcards):
@@ -58,7 +59,7 @@ def learned_backbone(w):
 
 
 def learned_backbone_options(w):
-    return config["backbones"][learned_backbone(w)]
+    return canonical(config["backbones"][learned_backbone(w)])
 
 
 def learned_db_features(w):
@@ -140,8 +141,26 @@ def report_targets(datasets):
     return out
 
 
+def training_logs(w):
+    """Each trained method's training log per target condition -> its label in the
+    training curves: a dict param (canonical), so that reordering the methods reruns nothing."""
+    return {f"results/{w.dataset}/adaptation/{m}/{c}/training_log.csv": f"{m}/{c}"
+            for m in TRAINED for c in DATASETS[w.dataset]["target_conditions"]}
+
+
 def sweep_inputs(w):
     """The recall.csv of each point of a sweep, with the columns it adds to the table."""
     d = DATASETS[w.dataset]
     points = sweep_points(w.sweep, MAIN_METHODS, config["sweeps"], config["training"][d["backbone"]]["seed"], d["split"]["n_train"])
     return [(f"results/{w.dataset}/{m}/recall.csv", columns) for m, columns in points]
+
+
+def sweep_columns(w):
+    """Each point's recall.csv -> the columns it adds: a dict param (canonical), as
+    training_logs; the table keeps the input's order."""
+    return canonical(dict(sweep_inputs(w)))
+
+
+def shard_files(pattern):
+    """The shard files a gather reads (shards.smk): `pattern` with {shard} = 1-of-n ... n-of-n."""
+    return lambda w: [pattern.format(shard=s, **w) for s in shard_names(SHARDS)]

@@ -9,7 +9,7 @@ for _name in SYNTHETIC_DATASETS:
         output:
             directory(DATASETS[_name]["root"]),
         params:
-            options=DATASETS[_name]["synthetic"],
+            options=canonical(DATASETS[_name]["synthetic"]),
         log:
             f"results/{_name}/logs/generate.log",
         threads: 2
@@ -49,7 +49,7 @@ rule split:
         "results/{dataset}/splits.csv",
     params:
         dataset=dataset_params,
-        split=lambda w: DATASETS[w.dataset]["split"],
+        split=lambda w: canonical(DATASETS[w.dataset]["split"]),
     log:
         "results/{dataset}/logs/split.log",
     threads: 1

@@ -77,7 +77,7 @@ rule sweep_table:
         table=report("results/{dataset}/{sweep}.csv", caption="../report/sweep.rst", category="Sweeps"),
         markdown=report("results/{dataset}/report/{sweep}.md", caption="../report/sweep.rst", category="Sweeps"),
     params:
-        columns=lambda w: [columns for _, columns in sweep_inputs(w)],
+        columns=sweep_columns,
     log:
         "results/{dataset}/logs/sweep-{sweep}.log",
     threads: 1

@@ -35,7 +35,7 @@ rule retrieval_pairs:
         "results/{dataset}/pairs/queries.txt",
     params:
         dataset=dataset_params,
-        options=config["retrieval"],
+        options=canonical(config["retrieval"]),
     log:
         "results/{dataset}/logs/pairs-queries.log",
     threads: 1
@@ -110,7 +110,7 @@ rule localize:
         log="results/{dataset}/{method}/localization.h5",
     params:
         dataset=dataset_params,
-        options=config["localization"],
+        options=canonical(config["localization"]),
         splits=["test"],
     log:
         "results/{dataset}/logs/localize-{method}.log",
@@ -173,7 +173,7 @@ use rule localize as localize_validation with:
         log="results/{dataset}/{method}/validation/localization.h5",
     params:
         dataset=dataset_params,
-        options=config["localization"],
+        options=canonical(config["localization"]),
         splits=["val"],
     log:
         "results/{dataset}/logs/localize-validation-{method}.log",

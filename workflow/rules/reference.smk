@@ -10,7 +10,7 @@ rule reference_features:
         "results/{dataset}/features/{backbone}-db.h5",
     params:
         dataset=dataset_params,
-        options=lambda w: config["backbones"][w.backbone],
+        options=lambda w: canonical(config["backbones"][w.backbone]),
         device=config["device"],
     log:
         "results/{dataset}/logs/features-{backbone}-db.log",
@@ -29,7 +29,7 @@ rule reference_pairs:
         "results/{dataset}/pairs/db.txt",
     params:
         dataset=dataset_params,
-        options=config["pairs"],
+        options=canonical(config["pairs"]),
     log:
         "results/{dataset}/logs/pairs-db.log",
     threads: 1
@@ -69,7 +69,7 @@ rule sfm:
         directory("results/{dataset}/sfm/{backbone}"),
     params:
         dataset=dataset_params,
-        options=config["sfm"],
+        options=canonical(config["sfm"]),
     log:
         "results/{dataset}/logs/sfm-{backbone}.log",
     threads: 1  # deterministic: see triangulate_model
@@ -86,7 +86,7 @@ rule vocabulary:
     output:
         "results/{dataset}/vocabulary/{backbone}.h5",
     params:
-        options=config["vocabulary"],
+        options=canonical(config["vocabulary"]),
     log:
         "results/{dataset}/logs/vocabulary-{backbone}.log",
     threads: 2

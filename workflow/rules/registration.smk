@@ -11,7 +11,7 @@ rule registration_features:
         "results/{dataset}/features/sift-registration.h5",
     params:
         dataset=dataset_params,
-        options=config["backbones"]["sift"] | {"peak_threshold": config["registration"]["sift_peak_threshold"]},
+        options=canonical(config["backbones"]["sift"] | {"peak_threshold": config["registration"]["sift_peak_threshold"]}),
     log:
         "results/{dataset}/logs/features-sift-registration.log",
     threads: 2
@@ -87,7 +87,7 @@ rule registration:
         "results/{dataset}/registration/{condition}.h5",
     params:
         dataset=dataset_params,
-        options=config["registration"],
+        options=canonical(config["registration"]),
         learned_pairs=config["localization"]["num_pairs"],
     log:
         "results/{dataset}/logs/registration-{condition}.log",
@@ -110,7 +110,7 @@ rule correspondences:
         "results/{dataset}/correspondences/{condition}.h5",
     params:
         dataset=dataset_params,
-        options=config["correspondences"],
+        options=canonical(config["correspondences"]),
         min_train_images=config["registration"]["min_train_images"],
     log:
         "results/{dataset}/logs/correspondences-{condition}.log",

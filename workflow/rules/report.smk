@@ -19,7 +19,7 @@ rule report_recall:
 
 rule report_training:
     input:
-        logs=lambda w: [f"results/{w.dataset}/adaptation/{m}/{c}/training_log.csv" for m in TRAINED for c in DATASETS[w.dataset]["target_conditions"]],
+        logs=lambda w: list(training_logs(w)),
         dataset=manifest("reference", "queries"),
         split="results/{dataset}/splits.csv",
         before="results/{dataset}/pretrained/localization.h5",
@@ -33,7 +33,7 @@ rule report_training:
         matches=report("results/{dataset}/report/matches.png", caption="../report/matches.rst", category="Qualitative"),
     params:
         dataset=dataset_params,
-        labels=lambda w: [f"{m}/{c}" for m in TRAINED for c in DATASETS[w.dataset]["target_conditions"]],
+        labels=lambda w: canonical(training_logs(w)),
         shown=SHOWN,
     log:
         "results/{dataset}/logs/report-training.log",

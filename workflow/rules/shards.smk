@@ -4,11 +4,6 @@
 # for byte (adaptloc.shards). With `shards: 1` none of this exists and each stage is one job.
 
 
-def shard_files(pattern):
-    """The shard files a gather reads: `pattern` with {shard} = 1-of-n ... n-of-n."""
-    return lambda w: [pattern.format(shard=s, **w) for s in shard_names(SHARDS)]
-
-
 if SHARDS > 1:
 
     use rule reference_features as reference_features_shard with:
