@@ -83,6 +83,27 @@ def test_shots_sweep_trains_on_the_subset_and_reuses_the_main_runs(run):
     assert (work / "results" / "tiny" / "adaptation" / "loss_statistics" / "ours-shots4" / "night.csv").exists()
 
 
+def test_a_config_with_its_keys_reversed_reruns_nothing(run):
+    """Every mapping of the config in reversed key order (lists keep theirs: their order
+    means something) reruns no job: the rules pass dict params in one canonical form."""
+    work, cfg = run
+    r = snakemake(work, cfg, "results/tiny/shots.csv", dry_run=False)  # a no-op after the shots test
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+
+    def reverse(value):
+        if isinstance(value, dict):
+            return {k: reverse(value[k]) for k in reversed(list(value))}
+        return [reverse(v) for v in value] if isinstance(value, list) else value
+
+    config = yaml.safe_load(cfg.read_text())
+    reversed_config = work / "reversed.yaml"
+    reversed_config.write_text(yaml.safe_dump(reverse(config), sort_keys=False))
+    assert list(yaml.safe_load(reversed_config.read_text())["methods"]) == list(reversed(list(config["methods"])))
+    r = snakemake(work, reversed_config, "all", "results/tiny/shots.csv")
+    assert r.returncode == 0, r.stderr
+    assert "Nothing to be done" in r.stdout + r.stderr, (r.stdout + r.stderr)[-3000:]
+
+
 def test_map_points_lie_on_the_rendered_surfaces(run):
     """The localization map's 3D points against the generator's exact depth (which the
     pipeline itself never reads), in every image that observes them. Keypoints sit on

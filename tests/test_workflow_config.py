@@ -1,4 +1,5 @@
 """The DAG as CI users run it: dry-runs, config validation, the pycolmap import order."""
+import re
 import subprocess
 
 import pandas as pd
@@ -30,6 +31,18 @@ def test_sweeps_are_their_own_targets(tmp_path):
     assert "trained=ours-seed2," in out["results/demo/seeds.csv"] and "trained=ours-seed0," not in out["results/demo/seeds.csv"]
     assert out["results/demo/ablation.csv"].count("rule adapt:") == 7
     assert "trained=corres+vw_coral+cd_sos," in out["results/demo/ablation.csv"]
+
+
+def test_lint_finds_nothing_but_the_per_rule_environment(tmp_path):
+    """`snakemake --lint`, with shards so that the shard and gather rules are linted too:
+    the only finding is a conda environment or container per rule (the project installs
+    one venv). Snakemake 9's command line ignores `--lint json`, so the text is parsed."""
+    r = snakemake(tmp_path, PROJECT / "config.yaml", "--lint", "--config", "shards=3", dry_run=False)
+    out = r.stdout + r.stderr
+    findings = re.findall(r"^\s+\* (.+):$", out, flags=re.M)
+    assert set(findings) == {"Specify a conda environment or container for each rule."}, out[-5000:]
+    assert "Lints for snakefile" not in out, out[:3000]
+    assert findings.count(findings[0]) == out.count("Lints for rule ") > 40  # every rule, gathers included
 
 
 def test_dry_run_on_an_aachen_layout(tmp_path):
