@@ -4,7 +4,8 @@
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
-CORES ?= 2
+# Every core of the machine: Snakemake runs jobs side by side up to CORES (`make demo CORES=2` limits it).
+CORES ?= $(shell nproc 2>/dev/null || echo 2)
 
 .PHONY: setup demo test clean
 
