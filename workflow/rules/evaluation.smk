@@ -83,7 +83,7 @@ rule comparisons:
         table=report("results/{dataset}/comparisons.csv", caption="../report/comparisons.rst", category="Recall"),
         markdown="results/{dataset}/report/comparisons.md",
     params:
-        errors=comparison_errors,
+        errors=lambda w: canonical(comparison_errors(w)),
         pairs=COMPARED,
         thresholds=config["evaluation"]["thresholds"],
     log:
@@ -103,7 +103,7 @@ use rule comparisons as comparisons_seeds with:
         table=report("results/{dataset}/seeds_comparisons.csv", caption="../report/comparisons.rst", category="Sweeps"),
         markdown="results/{dataset}/report/seeds_comparisons.md",
     params:
-        errors=seeds_comparison_errors,
+        errors=lambda w: canonical(seeds_comparison_errors(w)),
         pairs=COMPARED,
         thresholds=config["evaluation"]["thresholds"],
     log:
@@ -117,7 +117,7 @@ rule sweep_table:
         table=report("results/{dataset}/{sweep}.csv", caption="../report/sweep.rst", category="Sweeps"),
         markdown=report("results/{dataset}/report/{sweep}.md", caption="../report/sweep.rst", category="Sweeps"),
     params:
-        columns=lambda w: [columns for _, columns in sweep_inputs(w)],
+        columns=sweep_columns,
     log:
         "results/{dataset}/logs/sweep-{sweep}.log",
     threads: 1

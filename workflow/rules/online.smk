@@ -69,7 +69,7 @@ rule online_localize:
     params:
         dataset=dataset_params,
         stream=stream_param(*NAMES),
-        options=config["localization"],
+        options=canonical(config["localization"]),
     log:
         "results/{dataset}/logs/online-{stream}-{batch}-localize.log",
     threads: 1
@@ -100,7 +100,7 @@ rule online_labels:
         stream=stream_param(*NAMES, "min_inliers", "agreement", "pseudo_validation", "labels", "validation"),
         num_pairs=config["localization"]["num_pairs"],
         ransac_max_error=config["localization"]["ransac_max_error"],
-        options=config["correspondences"],
+        options=canonical(config["correspondences"]),
     log:
         "results/{dataset}/logs/online-{stream}-round{round}-{condition}-labels.log",
     threads: 1
@@ -126,7 +126,7 @@ rule online_adapt:
         stream=stream_param("seed", "steps"),
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
-        method=lambda w: SPECS[w.dataset][STREAMS[w.dataset][w.stream].method].param(),
+        method=lambda w: canonical(SPECS[w.dataset][STREAMS[w.dataset][w.stream].method].param()),
         device=config["device"],
     log:
         "results/{dataset}/logs/online-{stream}-round{round}-{condition}-adapt.log",
