@@ -26,8 +26,12 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 
 DEMO_REPORT := results/demo/report
 
+# Started again after an interruption (Ctrl-C, a closed terminal, a killed process), the
+# demo goes on from its finished jobs: the lock a killed run leaves is released and
+# half-written outputs are redone (do not run two demos in one folder at once).
 demo: setup
-	$(BIN)/snakemake --cores $(CORES) all
+	@$(BIN)/snakemake --unlock all > /dev/null 2>&1 || true
+	$(BIN)/snakemake --cores $(CORES) --rerun-incomplete all
 	@echo
 	@echo "$(DEMO_REPORT)/recall.md:"
 	@cat $(DEMO_REPORT)/recall.md
