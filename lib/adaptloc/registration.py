@@ -188,6 +188,13 @@ def check_enough_kept(results: list[Registration], min_train_images: int, source
     kept = [r for r in train if r.kept]
     if len(kept) >= min_train_images:
         return
+    if not train:  # the split made every image a test query (a place with few target images)
+        raise TooFewImagesError(
+            f"{source}: the split drew no training images of this condition (logs/split.log says how many images it "
+            f"needs: split.n_train + split.n_val + 1); adaptation needs at least min_train_images = {min_train_images} "
+            "registered training images. Add target images, or lower split.n_train / split.n_val; the pretrained "
+            "localization of every target image runs without it."
+        )
     first = [r for r in train if r.kept or r.learned_support >= 0]  # the check runs on what passed the filter
     rejected = sorted((r for r in train if not r.kept), key=lambda r: (-r.learned_support, -r.num_inliers))[:5]
     best = ", ".join(f"{r.name}: {r.num_inliers} inliers" + (f", {r.learned_support} learned" if r.learned_support >= 0 else "")

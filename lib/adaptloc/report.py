@@ -167,3 +167,52 @@ def qualitative_matches(dataset, condition: str, test_names: list[str], shown: s
         ]
     images = {x["reference"]: read_image(dataset.image_root / x["reference"]) for x in panels}
     return inlier_matches(read_image(dataset.image_root / query), images, panels, output)
+
+
+def inlier_table(logs: dict[str, Path], split: pd.DataFrame, min_inliers: int, submission_name) -> pd.DataFrame:
+    """One row per method and test query: its name (as poses.txt writes it), condition,
+    PnP inliers, and `confident`: at least `min_inliers`, the registration's rule for
+    trusting a pose. Read from each method's localization.h5."""
+    from .io.h5 import open_h5
+
+    tests = split[split.split == "test"]
+    rows = []
+    for method, path in logs.items():
+        with open_h5(path) as f:
+            for name, condition in zip(tests.name, tests.condition):
+                if name in f:
+                    n = int(f[name]["num_inliers"][()])
+                    rows.append((method, condition, submission_name(name), n, n >= min_inliers))
+    return pd.DataFrame(rows, columns=["method", "condition", "name", "num_inliers", "confident"])
+
+
+def inlier_markdown(df: pd.DataFrame, min_inliers: int) -> str:
+    """Per condition and method: queries, median and quartiles of the inliers, and the
+    share with at least `min_inliers` (confident poses)."""
+    lines = [f"PnP inliers of the test queries per method; confident = at least {min_inliers} inliers "
+             "(registration.min_inliers). More inliers with the same map = better matches.", "",
+             "| condition | method | n | median | 25 % – 75 % | confident |", "| --- | --- | --- | --- | --- | --- |"]
+    for (condition, method), g in df.groupby(["condition", "method"], sort=False):
+        q1, med, q3 = np.percentile(g.num_inliers, [25, 50, 75])
+        lines.append(f"| {condition} | {method} | {len(g)} | {med:.0f} | {q1:.0f} – {q3:.0f} | "
+                     f"{g.confident.sum()} ({100 * g.confident.mean():.0f} %) |")
+    return "\n".join(lines) + "\n"
+
+
+def inlier_boxes(df: pd.DataFrame, min_inliers: int, path: Path) -> Path:
+    """A box plot of the inliers per method, one panel per condition, the confidence line dashed."""
+    plt = _pyplot()
+    conditions = list(dict.fromkeys(df.condition)) or ["(no queries)"]
+    fig, axes = plt.subplots(1, len(conditions), figsize=(4.5 * len(conditions), 3.6), squeeze=False)
+    for ax, c in zip(axes[0], conditions):
+        sub = df[df.condition == c]
+        methods = list(dict.fromkeys(sub.method))
+        if methods:
+            ax.boxplot([sub[sub.method == m].num_inliers for m in methods], tick_labels=methods)
+        ax.axhline(min_inliers, ls="--", color="grey", lw=1)
+        ax.set_title(c)
+        ax.set_ylabel("PnP inliers")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

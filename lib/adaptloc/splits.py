@@ -33,6 +33,13 @@ def make_split(dataset: Dataset, n_train: int, n_val: int, seed: int) -> pd.Data
         from_pool = bool(pool)
         candidates = pool if from_pool else names
         needed = n_train + n_val + (0 if from_pool else 1)
+        if len(candidates) < needed and dataset.small_split_is_test:
+            logger.warning("split %s/%s: %d images cannot give %d train + %d val + at least 1 test: all are test queries, "
+                           "localized by the pretrained network; adaptation needs at least %d images of %s (and at least "
+                           "registration.min_train_images of its training images registered)",
+                           dataset.name, condition, len(candidates), n_train, n_val, needed, condition)
+            rows += [(n, condition, "test") for n in names]
+            continue
         if len(candidates) < needed:
             raise DatasetError(
                 f"{dataset.name}/{condition}: {len(candidates)} images cannot give "

@@ -114,6 +114,27 @@ def reference_model(*, dataset: dict, features: Path, matches: Path, pairs: Path
     return triangulate_model(ds.references, ds.image_root, features, matches, read_pairs(pairs), output, **options)
 
 
+def mapping_pairs(*, dataset: dict, features: Path, options: dict, output: Path) -> Path:
+    """Pairs of the reference images to map: all of a small set, retrieved beyond it."""
+    from .mapping import mapping_pairs as pairs
+
+    names = [v.name for v in load_dataset(**dataset).references]
+    return write_pairs(pairs(names, features, exhaustive_max_images=options["exhaustive_max_images"],
+                             num_pairs=options["num_pairs"], num_words=options["num_words"], seed=options["seed"]), output)
+
+
+def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, threads: int, output: Path) -> Path:
+    """Reference poses and intrinsics of a place without a model: incremental mapping on
+    the SIFT features and matches (a COLMAP folder, the reconstruction's own scale)."""
+    from .datasets.colmap import REFERENCE
+    from .mapping import map_images
+
+    ds = load_dataset(**dataset)
+    return map_images(ds.references, ds.camera_sources, ds.image_root / REFERENCE, features, matches, read_pairs(pairs),
+                      output, min_num_matches=options["min_num_matches"], min_inliers=options["min_inliers"],
+                      seed=options["seed"], threads=threads)
+
+
 def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) -> Path:
     """Coarse visual words of the reference descriptors (VW-CORAL, CD-SOS, retrieval)."""
     from .vocabulary import build_vocabulary
@@ -369,6 +390,23 @@ def report_recall(*, recall: Path, table: Path, bars: Path) -> Path:
         tmp.write_text(recall_markdown(df))
     recall_bars(df, bars)
     return Path(table)
+
+
+def report_inliers(*, dataset: dict, logs: dict[str, Path], split: Path, min_inliers: int, table: Path, markdown: Path,
+                   figure: Path) -> Path:
+    """Per test query and method, its localization inliers and whether it passes the
+    registration's check (`min_inliers`): whether adaptation helped, without ground truth."""
+    from .io.files import atomic_write
+    from .report import inlier_boxes, inlier_markdown, inlier_table
+
+    df = inlier_table(logs, read_split(split), min_inliers, load_dataset(**dataset).submission_name)
+    with atomic_write(table) as tmp:
+        df.to_csv(tmp, index=False)
+    with atomic_write(markdown) as tmp:
+        tmp.write_text(inlier_markdown(df, min_inliers))
+    inlier_boxes(df, min_inliers, figure)
+    logger.info("inliers of %d queries by %d methods: %s", df.name.nunique(), df.method.nunique(), markdown)
+    return Path(markdown)
 
 
 def report_training(*, dataset: dict, logs: dict[str, Path], shown: str, split: Path, before: Path, after: Path,

@@ -4,6 +4,7 @@ from pathlib import Path
 
 from adaptloc import methods as method_options
 from adaptloc.datasets.manifest import fingerprint
+from adaptloc.io.colmap import has_model
 from adaptloc.shards import shard_names
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
 
@@ -35,9 +36,33 @@ wildcard_constraints:
 
 
 def dataset_params(wildcards):
-    """What the adapter needs to load a dataset (its entry in config.yaml)."""
+    """What the adapter needs to load a dataset (its entry in config.yaml); a place of
+    one's own (colmap) also the model of its reference poses and its cameras per folder."""
     c = DATASETS[wildcards.dataset]
-    return dict(name=wildcards.dataset, type=c["type"], root=c["root"], target_conditions=c["target_conditions"])
+    params = dict(name=wildcards.dataset, type=c["type"], root=c["root"], target_conditions=c["target_conditions"])
+    if c["type"] == "colmap":
+        params |= dict(model=place_model(wildcards.dataset), cameras=c["cameras"])
+    return params
+
+
+def place_model(dataset):
+    """A colmap dataset's reference model: the user's reference_model/ where it holds one
+    (decided when the DAG is built), else the one the mapping rule writes."""
+    own = Path(DATASETS[dataset]["root"]) / "reference_model"
+    return str(own) if has_model(own) else f"results/{dataset}/sfm/mapped"
+
+
+def mapped_model(w):
+    """The mapping rule's model, for the stages that load a colmap dataset without a model
+    of its own (its references have poses only once it is mapped); nothing otherwise."""
+    if DATASETS[w.dataset]["type"] != "colmap" or not place_model(w.dataset).startswith("results/"):
+        return []
+    return [place_model(w.dataset)]
+
+
+def unposed_dataset_params(w):
+    """The dataset before mapping: reference images with intrinsics from the config or EXIF."""
+    return dataset_params(w) | dict(model=None)
 
 
 def dataset_files(wildcards):
@@ -49,6 +74,8 @@ def dataset_files(wildcards):
         return [root / "images", root / "intrinsics", root / "3D-models"]
     if c["type"] == "synthetic":
         return [root]
+    if c["type"] == "colmap":
+        return [root / "reference", *(root / t for t in c["target_conditions"])]
     return [root / "images_upright", root / "queries", root / "3D-models"]
 
 
@@ -75,8 +102,10 @@ def vocabulary_file(w):
 
 def manifest(*parts):
     """The dataset manifest parts a stage reads (results/{dataset}/manifest/{part}.csv):
-    stages take these instead of the dataset folders, whose mtimes miss a repaired file."""
-    return lambda w: [f"results/{w.dataset}/manifest/{p}.csv" for p in parts]
+    stages take these instead of the dataset folders, whose mtimes miss a repaired file.
+    Every stage that loads the dataset takes them, so a place to be mapped adds its mapped
+    model here (the mapping rules name the reference manifest by path instead)."""
+    return lambda w: [f"results/{w.dataset}/manifest/{p}.csv" for p in parts] + mapped_model(w)
 
 
 def manifest_fingerprint(w):

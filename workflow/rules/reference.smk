@@ -1,6 +1,9 @@
 # Reference side: features of the reference images (the learned backbone for the
 # localization map, SIFT for the registration map), pairs from the known poses, matching,
 # triangulation into fixed-pose models, and the coarse visual words (VW-CORAL, CD-SOS).
+# A place of one's own without a COLMAP model (dataset type colmap) is first mapped: SIFT
+# features of its reference images, pairs, matches, incremental mapping (sfm/mapped),
+# whose poses the stages above then read through the dataset (common.smk: mapped_model).
 
 
 rule reference_features:
@@ -95,3 +98,86 @@ rule vocabulary:
         runtime=60,
     script:
         "../scripts/vocabulary.py"
+
+
+# Mapping reads the reference manifest by path: manifest() adds the mapped model itself.
+rule mapping_features:
+    input:
+        "results/{dataset}/manifest/reference.csv",
+    output:
+        "results/{dataset}/features/{backbone}-mapping.h5",
+    wildcard_constraints:
+        backbone="sift",
+    params:
+        dataset=unposed_dataset_params,
+        options=lambda w: config["backbones"][w.backbone],
+        device=config["device"],
+    log:
+        "results/{dataset}/logs/features-{backbone}-mapping.log",
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/reference_features.py"
+
+
+rule mapping_pairs:
+    input:
+        dataset="results/{dataset}/manifest/reference.csv",
+        features="results/{dataset}/features/sift-mapping.h5",
+    output:
+        "results/{dataset}/pairs/mapping.txt",
+    params:
+        dataset=unposed_dataset_params,
+        options=config["mapping"],
+    log:
+        "results/{dataset}/logs/pairs-mapping.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../scripts/mapping_pairs.py"
+
+
+rule mapping_matches:
+    input:
+        features="results/{dataset}/features/{backbone}-mapping.h5",
+        pairs="results/{dataset}/pairs/mapping.txt",
+    output:
+        "results/{dataset}/matches/{backbone}-mapping.h5",
+    wildcard_constraints:
+        backbone="sift",
+    params:
+        min_similarity=config["matching"]["min_similarity"],
+        device=config["device"],
+    log:
+        "results/{dataset}/logs/matches-{backbone}-mapping.log",
+    threads: 2
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../scripts/reference_matches.py"
+
+
+rule mapping:
+    input:
+        dataset="results/{dataset}/manifest/reference.csv",
+        features="results/{dataset}/features/sift-mapping.h5",
+        matches="results/{dataset}/matches/sift-mapping.h5",
+        pairs="results/{dataset}/pairs/mapping.txt",
+    output:
+        directory("results/{dataset}/sfm/mapped"),
+    params:
+        dataset=unposed_dataset_params,
+        options=config["mapping"],
+    log:
+        "results/{dataset}/logs/mapping.log",
+    threads: 2
+    resources:
+        mem_mb=8000,
+        runtime=240,
+    script:
+        "../scripts/mapping.py"

@@ -43,3 +43,28 @@ rule report_training:
         runtime=10,
     script:
         "../scripts/report_training.py"
+
+
+# Without ground truth: each method's PnP inliers per test query and how many pass the
+# registration's check, so a user sees whether adaptation helped (a place of one's own).
+rule report_inliers:
+    input:
+        logs=lambda w: [f"results/{w.dataset}/{m}/localization.h5" for m in MAIN_METHODS],
+        dataset=manifest("reference", "queries"),
+        split="results/{dataset}/splits.csv",
+    output:
+        table="results/{dataset}/report/inliers.csv",
+        markdown=report("results/{dataset}/report/inliers.md", caption="../report/inliers.rst", category="Inliers"),
+        figure=report("results/{dataset}/report/inliers.png", caption="../report/inliers.rst", category="Inliers"),
+    params:
+        dataset=dataset_params,
+        labels=list(MAIN_METHODS),
+        min_inliers=config["registration"]["min_inliers"],
+    log:
+        "results/{dataset}/logs/report-inliers.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/report_inliers.py"

@@ -150,6 +150,21 @@ properties:
       min_points: {description: fewer 3D points than this fails the stage, type: integer, minimum: 0, default: 1000}
       min_tri_angle: {description: degrees; points triangulated under smaller angles are dropped (COLMAP 1.5), type: number, minimum: 0, default: 3.0}
       max_reproj_error: {description: pixels; points reprojecting worse are dropped (COLMAP 4), type: number, exclusiveMinimum: 0, default: 2.0}
+  mapping:
+    description: >-
+      reference poses of a place without a COLMAP model (dataset type colmap): pycolmap's
+      incremental mapping on our SIFT features (backbones.sift) and matches, written to
+      results/{name}/sfm/mapped in the reconstruction's own scale
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      exhaustive_max_images: {description: "up to this many reference images every pair is matched; beyond, each image with its num_pairs nearest by VLAD on SIFT", type: integer, minimum: 3, default: 60}
+      num_pairs: {description: retrieved pairs per image beyond exhaustive_max_images, type: integer, minimum: 1, default: 20}
+      num_words: {description: k-means words of the SIFT VLAD retrieval, type: integer, minimum: 2, default: 64}
+      min_inliers: {description: "two-view inliers a pair needs to count as matching (COLMAP 15)", type: integer, minimum: 5, default: 15}
+      min_num_matches: {description: "verified matches a pair needs to join the reconstruction (COLMAP 15)", type: integer, minimum: 5, default: 15}
+      seed: {description: RANSAC and mapping seed, type: integer, minimum: 0, default: 0}
   vocabulary:
     type: object
     additionalProperties: false
@@ -367,7 +382,7 @@ $defs:
       type:
         description: which adapter reads the dataset
         type: string
-        enum: [synthetic, aachen, robotcar]
+        enum: [synthetic, aachen, robotcar, colmap]
       root:
         description: dataset folder (synthetic datasets are generated there)
         type: string
@@ -390,6 +405,14 @@ $defs:
           n_train: {type: integer, minimum: 1, default: 20}
           n_val: {type: integer, minimum: 0, default: 16}
           seed: {type: integer, minimum: 0, default: 0}
+      cameras:
+        description: >-
+          (type colmap) one camera per folder, 'MODEL width height params...' by folder relative to the
+          root (e.g. night: "SIMPLE_RADIAL 4032 3024 3100 2016 1512 0"); images of other folders take
+          pycolmap's guess from EXIF (or 1.2 x the longer side); references with a model take the model's
+        type: object
+        additionalProperties: {type: string}
+        default: {}
       synthetic:
         description: options of the synthetic scene generator (type synthetic only)
         $ref: "synthetic.schema.yaml"

@@ -5,12 +5,13 @@ from pathlib import Path
 
 from .base import Dataset, DatasetError, View
 
-DATASET_TYPES = ("synthetic", "aachen", "robotcar")
+DATASET_TYPES = ("synthetic", "aachen", "robotcar", "colmap")
 
 
-def load_dataset(name: str, type: str, root: Path | str, target_conditions: list[str] | None = None) -> Dataset:
+def load_dataset(name: str, type: str, root: Path | str, target_conditions: list[str] | None = None, **options) -> Dataset:
     """The adapter for `type`. Synthetic datasets are written in the Aachen v1.1 layout, so
-    the Aachen adapter reads them with no special case."""
+    the Aachen adapter reads them with no special case. `options` are a place's own
+    (colmap: the model giving the references' poses, cameras per folder)."""
     if type in ("synthetic", "aachen"):
         from .aachen import load_aachen
 
@@ -19,6 +20,10 @@ def load_dataset(name: str, type: str, root: Path | str, target_conditions: list
         from .robotcar import load_robotcar
 
         return load_robotcar(Path(root), name, target_conditions)
+    if type == "colmap":
+        from .colmap import load_colmap
+
+        return load_colmap(Path(root), name, target_conditions, **options)
     raise DatasetError(f"unknown dataset type {type!r}; expected one of {DATASET_TYPES}")
 
 

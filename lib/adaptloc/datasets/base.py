@@ -49,12 +49,23 @@ class Dataset:
     # Whether submission names keep the camera folder (RobotCar: 'rear/123.jpg') or are the
     # bare file name (Aachen: 'IMG_123.jpg'), as visuallocalization.net expects.
     submission_keeps_camera: bool = False
+    # A place of one's own (datasets/colmap.py): submission names are the paths under the
+    # condition's folder ('night/a/1.jpg' -> 'a/1.jpg'), so images in subfolders stay apart.
+    submission_under_condition: bool = False
+    # Where each image's intrinsics came from ('model', 'EXIF', 'config: night', ...), where
+    # the adapter had a choice to make (a place of one's own); logged by the stages.
+    camera_sources: dict[str, str] = field(default_factory=dict)
+    # Too few target images for the few-shot split: they all become test queries, so the
+    # pretrained network still localizes them, and adaptation stops (check_enough_kept).
+    small_split_is_test: bool = False
 
     @property
     def conditions(self) -> list[str]:
         return list(self.queries)
 
     def submission_name(self, name: str) -> str:
+        if self.submission_under_condition:
+            return name.split("/", 1)[-1]
         parts = name.split("/")
         return "/".join(parts[-2:]) if self.submission_keeps_camera else parts[-1]
 

@@ -1,7 +1,7 @@
 """Dataset manifests: the files a run reads, listed by folder layout and grouped into parts,
 so that a repaired, replaced, added or removed file reruns the stages that read its part.
 
-Parts (the same two for every layout; see aachen.py and robotcar.py for the layouts):
+Parts (the same two for every layout; see aachen.py, robotcar.py and colmap.py for the layouts):
 
     reference   reference images, the reference model (poses; intrinsics for Aachen),
                 reference intrinsics (RobotCar's intrinsics/)
@@ -76,6 +76,16 @@ def _robotcar(root: Path) -> dict[str, list[str]]:
     }
 
 
+def _colmap(root: Path) -> dict[str, list[str]]:
+    from .colmap import GROUND_TRUTH, REFERENCE, REFERENCE_MODEL, RESERVED
+
+    conditions = [p.name for p in root.iterdir() if p.is_dir() and p.name not in RESERVED] if root.is_dir() else []
+    return {
+        "reference": _images(root, REFERENCE) + _globbed(root, REFERENCE_MODEL, "*.bin") + _globbed(root, REFERENCE_MODEL, "*.txt"),
+        "queries": [n for c in conditions for n in _images(root, c)] + _globbed(root, GROUND_TRUTH, "*.txt"),
+    }
+
+
 def manifest_files(type: str, root: Path | str) -> dict[str, list[str]]:
     """Per part, the sorted paths (posix, relative to `root`) of the files a run reads.
     A missing folder lists nothing (Snakemake names a missing dataset folder itself)."""
@@ -86,6 +96,8 @@ def manifest_files(type: str, root: Path | str) -> dict[str, list[str]]:
         parts = _aachen(root)
     elif type == "robotcar":
         parts = _robotcar(root)
+    elif type == "colmap":
+        parts = _colmap(root)
     else:
         raise DatasetError(f"unknown dataset type {type!r}; expected one of {DATASET_TYPES}")
     return {part: sorted(set(names)) for part, names in parts.items()}
@@ -133,7 +145,7 @@ def write_manifest(type: str, root: Path | str, part: str, mode: str, path: Path
     temporary name and renamed, so a killed job never leaves a partial manifest."""
     rows = manifest_rows(type, root, part, mode)
     if not rows:
-        section = "Running on RobotCar Seasons" if type == "robotcar" else "Running on Aachen Day-Night v1.1"
+        section = {"robotcar": "Running on RobotCar Seasons", "colmap": "Your own place"}.get(type, "Running on Aachen Day-Night v1.1")
         raise DatasetError(f"{root}: no {part} files in the {type} layout; place the dataset as README.md's "
                            f"\"{section}\" says")
     with atomic_write(path) as tmp, open(tmp, "w", newline="") as f:
