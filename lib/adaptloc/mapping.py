@@ -90,8 +90,8 @@ def _database(views, sources, prefix, features_path, matches_path, pairs, databa
 
 
 def map_images(views: list[View], sources: dict[str, str], image_root: Path, features_path: Path, matches_path: Path,
-               pairs: list[tuple[str, str]], output: Path, *, min_num_matches: int, min_inliers: int, seed: int,
-               threads: int) -> Path:
+               pairs: list[tuple[str, str]], output: Path, *, min_num_matches: int, min_inliers: int,
+               init_min_num_inliers: int, init_min_tri_angle: float, seed: int, threads: int) -> Path:
     """Incremental mapping of `views` (all under `image_root`) into the COLMAP model
     `output/` (image names relative to `image_root`): matches verified by pycolmap's
     two-view geometry, then pycolmap.incremental_mapping; the largest reconstruction is
@@ -116,7 +116,8 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         start = time.perf_counter()
         pycolmap.verify_matches(database, tmp / "pairs.txt", verify)
         db = pycolmap.Database.open(str(database))
-        verified = db.num_verified_image_pairs()
+        # Every verified pair has a row, the failed ones with no inliers: count those that passed.
+        verified = sum(len(g.inlier_matches) >= min_inliers for g in db.read_two_view_geometries()[1])
         db.close()
         logger.info("geometric verification: %d of %d pairs with at least %d inliers (%.1f s)", verified, len(pairs),
                     min_inliers, time.perf_counter() - start)
@@ -125,6 +126,8 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
                                "matches consistent with one geometry); photos must overlap: add views between them")
         options = pycolmap.IncrementalPipelineOptions()
         options.min_num_matches = min_num_matches
+        options.mapper.init_min_num_inliers = init_min_num_inliers
+        options.mapper.init_min_tri_angle = init_min_tri_angle
         options.min_model_size = 3  # COLMAP's 10 would discard a small place's only model
         options.num_threads = threads
         options.random_seed = options.mapper.random_seed = seed

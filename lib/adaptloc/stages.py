@@ -132,6 +132,7 @@ def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, option
     ds = load_dataset(**dataset)
     return map_images(ds.references, ds.camera_sources, ds.image_root / REFERENCE, features, matches, read_pairs(pairs),
                       output, min_num_matches=options["min_num_matches"], min_inliers=options["min_inliers"],
+                      init_min_num_inliers=options["init_min_num_inliers"], init_min_tri_angle=options["init_min_tri_angle"],
                       seed=options["seed"], threads=threads)
 
 

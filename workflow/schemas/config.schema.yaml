@@ -164,6 +164,8 @@ properties:
       num_words: {description: k-means words of the SIFT VLAD retrieval, type: integer, minimum: 2, default: 64}
       min_inliers: {description: "two-view inliers a pair needs to count as matching (COLMAP 15)", type: integer, minimum: 5, default: 15}
       min_num_matches: {description: "verified matches a pair needs to join the reconstruction (COLMAP 15)", type: integer, minimum: 5, default: 15}
+      init_min_num_inliers: {description: "two-view inliers of the initial pair (COLMAP 100; relaxed by COLMAP when none qualifies)", type: integer, minimum: 10, default: 100}
+      init_min_tri_angle: {description: "degrees; median triangulation angle of the initial pair (COLMAP 16)", type: number, exclusiveMinimum: 0, default: 16.0}
       seed: {description: RANSAC and mapping seed, type: integer, minimum: 0, default: 0}
   vocabulary:
     type: object

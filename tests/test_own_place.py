@@ -1,0 +1,247 @@
+"""A place of one's own (dataset type colmap): the adapter's layout and errors, mapping
+from scratch on real photographs, a real COLMAP model used as given, the inlier report,
+and the DAG."""
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from adaptloc import stages
+from adaptloc.datasets import DatasetError, load_dataset
+from adaptloc.datasets.base import View
+from adaptloc.datasets.manifest import manifest_files
+from adaptloc.io.colmap import read_model, write_views_model
+from adaptloc.registration import TooFewImagesError, check_enough_kept
+from adaptloc.splits import make_split
+
+from .conftest import shared_data
+from .fixtures import pipeline_options, random_pose
+from .workflow import snakemake, write_config
+
+
+def photo(path, size=(96, 72), seed=0):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    Image.fromarray(rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8)).save(path)
+
+
+def write_place(root, n_reference=3, n_night=2, size=(96, 72)):
+    for i in range(n_reference):
+        photo(root / "reference" / ("sub" if i % 2 else "") / f"r{i}.jpg", size, i)
+    for i in range(n_night):
+        photo(root / "night" / f"n{i}.jpg", size, 100 + i)
+    return root
+
+
+def place(root, model=None, cameras=None, **kw):
+    return load_dataset("place", "colmap", root, ["night"], model=model, cameras=cameras or {}, **kw)
+
+
+def link_place(tmp_path, reference, night=None, model=None):
+    """A place laid out from real folders by symbolic links (nothing is copied)."""
+    root = tmp_path / "place"
+    root.mkdir()
+    os.symlink(reference, root / "reference")
+    if model is not None:
+        os.symlink(model, root / "reference_model")
+    if night is not None:
+        os.symlink(night, root / "night")
+    else:  # a target condition is required: one reference photo stands in
+        (root / "night").mkdir()
+        first = sorted(reference.iterdir())[0]
+        os.symlink(first, root / "night" / first.name)
+    return root
+
+
+# Layout, cameras, errors ----------------------------------------------------------------------
+
+def test_layout_without_a_model_lists_images_with_their_cameras(tmp_path):
+    write_place(tmp_path)
+    ds = place(tmp_path, cameras={"night": "PINHOLE 96 72 80 80 48 36"})
+    assert [v.name for v in ds.references] == ["reference/r0.jpg", "reference/r2.jpg", "reference/sub/r1.jpg"]
+    assert all(v.pose is None for v in ds.references)
+    assert ds.references[0].camera.model == "SIMPLE_RADIAL"
+    assert ds.references[0].camera.params[0] == pytest.approx(1.2 * 96)  # no EXIF: COLMAP's prior
+    assert ds.camera_sources["reference/r0.jpg"].startswith("no EXIF")
+    assert ds.camera_sources["night/n0.jpg"] == "config: night"
+    assert ds.queries["night"][0].camera.params == (80, 80, 48, 36)
+    assert ds.submission_name("night/sub/a.jpg") == "sub/a.jpg"
+    parts = manifest_files("colmap", tmp_path)
+    assert "reference/sub/r1.jpg" in parts["reference"] and parts["queries"] == ["night/n0.jpg", "night/n1.jpg"]
+
+
+def test_too_few_reference_images_names_the_folder(tmp_path):
+    write_place(tmp_path, n_reference=2)
+    with pytest.raises(DatasetError, match=r"reference: 2 images; a map needs at least 3 overlapping photos"):
+        place(tmp_path)
+
+
+def test_missing_target_folder_and_wrong_camera_size_are_named(tmp_path):
+    write_place(tmp_path, n_night=0)
+    with pytest.raises(DatasetError, match=r"no images for target conditions \['night'\]"):
+        place(tmp_path)
+    photo(tmp_path / "night" / "n0.jpg")
+    with pytest.raises(DatasetError, match=r"n0.jpg is 96×72 but config.yaml: datasets.\*.cameras\['night'\] is 640×480"):
+        place(tmp_path, cameras={"night": "PINHOLE 640 480 500 500 320 240"})
+
+
+def test_model_whose_images_are_missing_names_the_model_and_the_images(tmp_path):
+    root = shared_data("maupertuis_colmap")
+    (tmp_path / "reference").mkdir()
+    for name in ("00.jpg", "01.jpg", "02.jpg"):  # 03.jpg of the model is not there
+        os.symlink(root / "images" / name, tmp_path / "reference" / name)
+    os.symlink(root / "reconstruction", tmp_path / "reference_model")
+    photo(tmp_path / "night" / "n0.jpg")
+    with pytest.raises(DatasetError, match=r"reference_model: 1 of 4 model images are missing under .*reference \(reference/03.jpg\)"):
+        place(tmp_path, model=tmp_path / "reference_model")
+
+
+def test_images_of_which_no_pair_matches_stop_mapping_with_the_folder(tmp_path):
+    write_place(tmp_path, n_reference=3, size=(200, 150))  # independent noise: nothing to match
+    ds = dict(name="place", type="colmap", root=str(tmp_path), target_conditions=["night"], model=None, cameras={})
+    stages.reference_features(dataset=ds, backbone="sift", options=pipeline_options("backbones")["sift"], device="cpu",
+                              threads=1, shard=None, output=tmp_path / "f.h5")
+    stages.mapping_pairs(dataset=ds, features=tmp_path / "f.h5", options=pipeline_options("mapping"), output=tmp_path / "p.txt")
+    stages.reference_matches(features=tmp_path / "f.h5", pairs=tmp_path / "p.txt", backbone="sift", min_similarity=None,
+                             device="cpu", threads=1, shard=None, output=tmp_path / "m.h5")
+    with pytest.raises(DatasetError, match=r"reference: no pair of its 3 images matches"):
+        stages.mapping(dataset=ds, features=tmp_path / "f.h5", matches=tmp_path / "m.h5", pairs=tmp_path / "p.txt",
+                       options=pipeline_options("mapping"), threads=1, output=tmp_path / "mapped")
+    assert not (tmp_path / "mapped").exists() and not (tmp_path / "mapped.tmp").exists()
+
+
+def test_few_target_images_are_all_test_queries_and_adaptation_says_what_it_needs(tmp_path, caplog):
+    write_place(tmp_path, n_night=2)
+    split = make_split(place(tmp_path), n_train=20, n_val=16, seed=0)
+    night = split[split.condition == "night"]
+    assert set(night.split) == {"test"} and len(night) == 2
+    assert "adaptation needs at least 37 images of night" in caplog.text
+    with pytest.raises(TooFewImagesError, match=r"drew no training images.*min_train_images = 5"):
+        check_enough_kept([], 5, tmp_path / "registration.h5")
+
+
+# Real photographs ------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def sacre_coeur(tmp_path_factory):
+    """The ten day photos mapped from scratch on our SIFT, the learned (XFeat) map
+    triangulated from those poses, and the real night photo localized by pretrained XFeat."""
+    data = shared_data("sacre_coeur_hloc")
+    tmp = tmp_path_factory.mktemp("sacre_coeur")
+    root = link_place(tmp, data / "mapping", night=data / "query")
+    out = tmp / "results"
+    unposed = dict(name="place", type="colmap", root=str(root), target_conditions=["night"], model=None, cameras={})
+    sift, xfeat = pipeline_options("backbones")["sift"], pipeline_options("backbones")["xfeat"]
+    stages.reference_features(dataset=unposed, backbone="sift", options=sift, device="cpu", threads=2, shard=None,
+                              output=out / "sift-mapping.h5")
+    stages.mapping_pairs(dataset=unposed, features=out / "sift-mapping.h5", options=pipeline_options("mapping"),
+                         output=out / "mapping.txt")
+    stages.reference_matches(features=out / "sift-mapping.h5", pairs=out / "mapping.txt", backbone="sift", min_similarity=None,
+                             device="cpu", threads=2, shard=None, output=out / "sift-mapping-matches.h5")
+    stages.mapping(dataset=unposed, features=out / "sift-mapping.h5", matches=out / "sift-mapping-matches.h5",
+                   pairs=out / "mapping.txt", options=pipeline_options("mapping"), threads=2, output=out / "mapped")
+    ds = unposed | dict(model=str(out / "mapped"))
+    stages.reference_features(dataset=ds, backbone="xfeat", options=xfeat, device="cpu", threads=2, shard=None, output=out / "db.h5")
+    stages.reference_pairs(dataset=ds, options=pipeline_options("pairs"), output=out / "db.txt")
+    stages.reference_matches(features=out / "db.h5", pairs=out / "db.txt", backbone="xfeat", min_similarity=None, device="cpu",
+                             threads=2, shard=None, output=out / "db-matches.h5")
+    stages.reference_model(dataset=ds, features=out / "db.h5", matches=out / "db-matches.h5", pairs=out / "db.txt",
+                           options=pipeline_options("sfm"), output=out / "xfeat")
+    stages.split(dataset=ds, options=pipeline_options("datasets")["demo"]["split"], output=out / "splits.csv")
+    stages.query_features(dataset=ds, split=out / "splits.csv", backbone="xfeat", options=xfeat, device="cpu", threads=2,
+                          shard=None, output=out / "queries.h5")
+    refs = [v.name for v in load_dataset(**ds).references]
+    (out / "queries.txt").write_text("".join(f"night/night.jpg {r}\n" for r in refs))  # every reference: 10 photos
+    localization = pipeline_options("localization")
+    stages.query_matches(queries=out / "queries.h5", db=out / "db.h5", model=out / "xfeat", pairs=out / "queries.txt",
+                         split=out / "splits.csv", splits=["test"], num_pairs=localization["num_pairs"], min_similarity=None,
+                         map_keypoints_only=False, device="cpu", method="pretrained", matcher="mnn", threads=2, shard=None,
+                         output=out / "query-matches.h5")
+    stages.localize(dataset=ds, method="pretrained", split=out / "splits.csv", splits=["test"], features=out / "queries.h5",
+                    matches=out / "query-matches.h5", pairs=out / "queries.txt", db=out / "db.h5", model=out / "xfeat",
+                    options=localization, shard=None, poses=out / "poses.txt", log=out / "localization.h5")
+    min_inliers = pipeline_options("registration")["min_inliers"]
+    stages.report_inliers(dataset=ds, logs={"pretrained": out / "localization.h5"}, split=out / "splits.csv",
+                          min_inliers=min_inliers, table=out / "inliers.csv", markdown=out / "inliers.md",
+                          figure=out / "inliers.png")
+    return out
+
+
+def test_sacre_coeur_all_ten_photos_are_mapped_from_scratch(sacre_coeur):
+    rec = read_model(sacre_coeur / "mapped")
+    assert sorted(i.name for i in rec.images.values()) == sorted(p.name for p in shared_data("sacre_coeur_hloc").joinpath("mapping").iterdir())
+    assert rec.num_points3D() > 500 and rec.compute_mean_reprojection_error() < 1.5
+    assert read_model(sacre_coeur / "xfeat").num_reg_images() == 10  # the learned map from those poses
+
+
+def test_sacre_coeur_night_photo_is_localized_with_its_inliers_reported(sacre_coeur):
+    poses = (sacre_coeur / "poses.txt").read_text().split()
+    assert poses[0] == "night.jpg" and len(poses) == 8
+    inliers = pd.read_csv(sacre_coeur / "inliers.csv")
+    assert inliers.name.tolist() == ["night.jpg"] and inliers.method.tolist() == ["pretrained"]
+    assert inliers.num_inliers[0] >= 30 and inliers.confident[0]  # 63 measured (docs/results.md, "Own place")
+    assert "| night | pretrained | 1 |" in (sacre_coeur / "inliers.md").read_text()
+    assert (sacre_coeur / "inliers.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_maupertuis_model_is_used_unchanged_and_its_map_triangulated(tmp_path):
+    data = shared_data("maupertuis_colmap")
+    root = link_place(tmp_path, data / "images", model=data / "reconstruction")
+    ds = dict(name="place", type="colmap", root=str(root), target_conditions=["night"], model=str(root / "reference_model"),
+              cameras={})
+    dataset = load_dataset(**ds)
+    truth = read_model(data / "reconstruction")
+    assert len(dataset.references) == 4
+    for image in truth.images.values():
+        view = dataset.view(f"reference/{image.name}")
+        cam_from_world = image.cam_from_world() if callable(image.cam_from_world) else image.cam_from_world
+        assert np.allclose(view.pose.R, cam_from_world.rotation.matrix()) and np.allclose(view.pose.t, cam_from_world.translation)
+        assert view.camera.model == "SIMPLE_PINHOLE" and view.camera.params == pytest.approx((1847.53, 959.5, 539.5))
+        assert dataset.camera_sources[view.name] == "model"
+    xfeat = pipeline_options("backbones")["xfeat"]
+    stages.reference_features(dataset=ds, backbone="xfeat", options=xfeat, device="cpu", threads=2, shard=None, output=tmp_path / "db.h5")
+    stages.reference_pairs(dataset=ds, options=pipeline_options("pairs"), output=tmp_path / "db.txt")
+    stages.reference_matches(features=tmp_path / "db.h5", pairs=tmp_path / "db.txt", backbone="xfeat", min_similarity=None,
+                             device="cpu", threads=2, shard=None, output=tmp_path / "m.h5")
+    stages.reference_model(dataset=ds, features=tmp_path / "db.h5", matches=tmp_path / "m.h5", pairs=tmp_path / "db.txt",
+                           options=pipeline_options("sfm", min_points=200), output=tmp_path / "xfeat")
+    rec = read_model(tmp_path / "xfeat")
+    assert rec.num_reg_images() == 4 and rec.num_points3D() >= 200
+    for image in rec.images.values():  # poses and intrinsics as the model gave them
+        view = dataset.view(f"reference/{image.name}")
+        assert np.allclose(image.cam_from_world().translation, view.pose.t)
+        assert tuple(rec.cameras[image.camera_id].params) == pytest.approx(view.camera.params)
+
+
+def test_a_user_model_must_hold_every_reference_image(tmp_path):
+    data = shared_data("maupertuis_colmap")
+    root = link_place(tmp_path, data / "images", model=data / "reconstruction")
+    os.unlink(root / "reference")
+    (root / "reference").mkdir()
+    for p in (data / "images").iterdir():
+        os.symlink(p, root / "reference" / p.name)
+    photo(root / "reference" / "extra.jpg")
+    with pytest.raises(DatasetError, match=r"1 images are not in .*reference_model \(reference/extra.jpg\)"):
+        place(root, model=root / "reference_model")
+
+
+# The DAG ---------------------------------------------------------------------------------------
+
+def test_dry_run_of_a_place_maps_it_first_unless_it_has_a_model(tmp_path):
+    write_place(tmp_path / "datasets" / "place")
+    cfg = write_config(tmp_path / "config.yaml", {"datasets": {"place": {"type": "colmap", "root": "datasets/place"}}})
+    r = snakemake(tmp_path, cfg, "results/place/report/inliers.md", "results/place/recall.csv")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout + r.stderr
+    for rule in ("mapping_features", "mapping_pairs", "mapping_matches", "mapping", "sfm", "localize", "report_inliers"):
+        assert f"rule {rule}:" in out
+    assert out.count("rule mapping:") == 1 and "results/place/sfm/mapped" in out
+    # With a model of its own the place is not mapped.
+    views = [View(v.name.split("/", 1)[1], v.camera, random_pose(np.random.default_rng(i)))
+             for i, v in enumerate(place(tmp_path / "datasets" / "place").references)]
+    write_views_model(views, tmp_path / "datasets" / "place" / "reference_model")
+    r = snakemake(tmp_path, cfg, "results/place/report/inliers.md")
+    assert r.returncode == 0, r.stderr
+    assert "rule mapping" not in r.stdout + r.stderr and "rule sfm:" in r.stdout + r.stderr
