@@ -143,8 +143,9 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         registered = {rec.images[i].name for i in rec.reg_image_ids()}
         for k, other in enumerate(ordered[1:], 2):
             names = sorted(other.images[i].name for i in other.reg_image_ids())
-            logger.warning("reconstruction %d of %d (%d images) is not used; its images count as unregistered: %s",
-                           k, len(ordered), len(names), ", ".join(names))
+            only = [n for n in names if n not in registered]  # models may share images (COLMAP's max_model_overlap)
+            logger.warning("reconstruction %d of %d (%d images) is not used; its %d images outside the largest count as "
+                           "unregistered: %s", k, len(ordered), len(names), len(only), ", ".join(only) or "none")
         unregistered = sorted(v.name[len(prefix):] for v in views if v.name[len(prefix):] not in registered)
         logger.info("mapping: %d of %d images registered, %d points, mean track length %.2f, mean reprojection error "
                     "%.3f px (%.1f s); units are the reconstruction's own, not metres",
