@@ -377,13 +377,14 @@ properties:
         default: 15
       agreement:
         description: >-
-          (metres, degrees) within which the two poses of the split-half check must agree: the finest recall
-          threshold, so that an accepted pose is as good as what is scored
+          (metres, degrees) within which the two poses of the split-half check must agree: the loosest
+          agreement whose accepted few-shot images (train + val, pretrained XFeat) were >= 95 % right within
+          0.5 m, 5 degrees (25 of 26; 0.25 m, 2 degrees: 22 of 23; 1 m, 10 degrees: 25 of 27; benchmarks/online_acceptance.md)
         type: array
         items: {type: number, exclusiveMinimum: 0}
         minItems: 2
         maxItems: 2
-        default: [0.25, 2.0]
+        default: [0.5, 5.0]
       pseudo_validation:
         description: >-
           share of the accepted images that validates instead of training, for a stream without labelled
