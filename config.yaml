@@ -59,19 +59,9 @@ methods:
   # The recipe the validation images support (docs/results.md): the schema's defaults.
   ours: {losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}}
 
-# Sweeps, each its own target (results/{dataset}/{seeds,recipes,ablation,shots}.csv).
-sweeps:
-  # Other recipes beside the main table (recipes.csv). The paper's as published:
-  # target-only negatives, score weights with gradient, lambda from the loss values,
-  # checkpoint by validation loss, SoftMatch on 1,024 detections.
-  recipes:
-    paper:
-      losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}
-      negatives: target
-      score_weights: paper
-      weighting: paper
-      select_by: loss
-      max_detections: 1024
+# Sweeps, each its own target (results/{dataset}/{seeds,recipes,ablation,shots}.csv): training
+# seeds, other recipes (the paper's as published), loss ablation, shots; their defaults are
+# in the schema (sweeps).
 
 # Adaptation (Adam, batches of image pairs at full resolution). The paper's lr 1e-5 is
 # for D2-Net's conv4_3; XFeat's block_fusion needs about 1e-4 (docs/design.md, "Pilot").

@@ -227,13 +227,6 @@ properties:
     default:
       pretrained: {losses: {}}
       finetune: {losses: {corres: 1.0}, score_weights: detached}
-      paper:
-        losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}
-        negatives: target
-        score_weights: paper
-        weighting: paper
-        select_by: loss
-        max_detections: 1024
       ours: {losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}}
     additionalProperties: {$ref: "#/$defs/method"}
   training:
@@ -318,10 +311,20 @@ properties:
         items: {type: integer, minimum: 0}
         default: [0, 1, 2]
       recipes:
-        description: other recipes beside the main table's methods, each a method of its own (recipes.csv); config.yaml holds the paper's as published
+        description: >-
+          other recipes beside the main table's methods, each a method of its own (recipes.csv). The paper's as
+          published: target-only negatives, score weights with gradient, lambda from the loss values, checkpoint
+          by validation loss, SoftMatch on 1,024 detections
         type: object
         additionalProperties: {$ref: "#/$defs/method"}
-        default: {}
+        default:
+          paper:
+            losses: {corres: auto, vw_coral: auto, cd_sos: auto, softmatch: auto}
+            negatives: target
+            score_weights: paper
+            weighting: paper
+            select_by: loss
+            max_detections: 1024
       ablation:
         description: loss combinations trained beside the methods (ablation.csv, paper's Table 5)
         type: object
