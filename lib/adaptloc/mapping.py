@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from . import logger
 from .datasets.base import DatasetError, View, first_names
+from .io.colmap import publish_model
 from .io.h5 import open_h5, read_features, read_matches
 
 
@@ -157,11 +158,7 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         if len(registered) < 3:
             raise DatasetError(f"{folder}: mapping registered {len(registered)} of {len(views)} images "
                                f"({first_names(sorted(registered))}); a map needs at least 3: add overlapping photos")
-        (tmp / "final").mkdir()
-        rec.write_binary(str(tmp / "final"))
-        if output.exists():
-            shutil.rmtree(output)
-        (tmp / "final").rename(output)
+        publish_model(rec, tmp, output)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return output

@@ -10,6 +10,7 @@ from tqdm import tqdm
 
 from . import logger
 from .datasets.base import View
+from .io.colmap import publish_model
 from .io.h5 import open_h5, read_features, read_matches
 
 
@@ -139,11 +140,7 @@ def triangulate_model(
                 f"triangulation gave {stats['num_points3D']} 3D points (< sfm.min_points = {min_points}): "
                 "too few to localize or train with; check the features and pairs of this model"
             )
-        (tmp / "final").mkdir()
-        rec.write_binary(str(tmp / "final"))
-        if output.exists():
-            shutil.rmtree(output)
-        (tmp / "final").rename(output)
+        publish_model(rec, tmp, output)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return output

@@ -1,6 +1,7 @@
 """COLMAP models (binary or text) through pycolmap."""
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np  # noqa: F401  (numpy before pycolmap, an import-order crash: docs/design.md, "Dependencies")
@@ -75,3 +76,16 @@ def write_views_model(views, path: Path) -> Path:
         rec.add_image_with_trivial_frame(image, pose)
     rec.write_binary(str(path))
     return path
+
+
+def publish_model(rec, tmp: Path, output: Path) -> Path:
+    """Write `rec` under the working folder `tmp`, then move it to `output` (replacing an
+    older model): the model folder appears whole or not at all."""
+    final = Path(tmp) / "final"
+    final.mkdir()
+    rec.write_binary(str(final))
+    if Path(output).exists():
+        shutil.rmtree(output)
+    final.rename(output)
+    return Path(output)
+
