@@ -227,7 +227,8 @@ def flat(errors):
     return lambda w: [path for paths in errors(w).values() for path in paths]
 
 
-COMPARED = [list(p) for p in default_pairs(list(MAIN_METHODS))]
+# Sorted methods: the pairs (a list param) do not follow the config's key order.
+COMPARED = [list(p) for p in default_pairs(sorted(MAIN_METHODS))]
 
 
 # Online adaptation -----------------------------------------------------------------------------
@@ -307,7 +308,8 @@ def online_runs(w):
     for (family, seed), method in starts.items():
         runs.append(dict(label=family, scored="start", seed=seed, recall=f"results/{d}/{method}/recall.csv",
                          errors=f"results/{d}/{method}/errors.csv"))
-    return runs
+    # In one order whatever the config's (a list param): streams, then starts, by name and seed.
+    return sorted(runs, key=lambda r: (r["scored"] == "start", r["label"], r["scored"], -1 if r["seed"] is None else r["seed"]))
 
 
 def online_pairs(w):
@@ -319,4 +321,4 @@ def online_pairs(w):
     for family, c in ONLINE["streams"].items():
         if c["labels"] == "estimated" and c["start"] in oracles:
             out.append([oracles[c["start"]], family])
-    return out
+    return sorted(out)  # a list param: in one order whatever the config's
