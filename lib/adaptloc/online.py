@@ -277,8 +277,8 @@ ROUND_COLUMNS = ["stream", "condition", "round", "queries", "localized", "accept
                  "kept_step", "val_matches", "val_cosine", "train_images"]
 
 
-def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame, training_log: Path | None,
-              model_meta: dict | None) -> dict:
+def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame, training_log: Path,
+              model_meta: dict) -> dict:
     """One row of the round table: what the round localized and accepted (right / wrong
     against ground truth where the dataset has it; the log's only use of it) and what its
     update kept."""
@@ -289,13 +289,12 @@ def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame
                accepted=len(acc), accepted_right=right if len(known) else math.nan,
                accepted_wrong=len(known) - right if len(known) else math.nan, kept_step=math.nan, val_matches=math.nan,
                val_cosine=math.nan, train_images=math.nan)
-    if model_meta is not None:
-        row["kept_step"] = model_meta.get("step", math.nan) if model_meta.get("trained", True) else math.nan
-        row["train_images"] = model_meta.get("train_images", math.nan)
-    if training_log is not None and Path(training_log).exists() and Path(training_log).stat().st_size:
+    row["kept_step"] = model_meta.get("step", math.nan) if model_meta.get("trained", True) else math.nan
+    row["train_images"] = model_meta.get("train_images", math.nan)
+    if Path(training_log).stat().st_size:
         log = pd.read_csv(training_log)
         val = log[log.split == "val"]
-        if len(val) and model_meta is not None and "step" in model_meta:
+        if len(val) and "step" in model_meta:
             best = val[val.step == model_meta["step"]]
             if len(best):
                 row["val_matches"], row["val_cosine"] = float(best.matches.iloc[0]), float(best.cosine.iloc[0])
