@@ -94,6 +94,22 @@ def test_defaults_are_filled_in_and_reach_the_rules(tmp_path):
     assert "split aachen/night" in (tmp_path / "results" / "aachen" / "logs" / "split.log").read_text()
 
 
+def test_a_split_list_file_gives_the_roles_and_editing_it_redraws_the_split(tmp_path):
+    write_aachen_layout(tmp_path / "datasets" / "aachen", n_night=5)
+    listed = tmp_path / "few_shot.txt"
+    listed.write_text("query/night/nexus5x/IMG_001.jpg train\nquery/night/nexus5x/IMG_004.jpg val\n")
+    cfg = write_config(tmp_path / "config.yaml", {"datasets": {"aachen": {
+        "type": "aachen", "root": "datasets/aachen", "split": {"file": "few_shot.txt"}}}})
+    r = snakemake(tmp_path, cfg, "results/aachen/splits.csv", dry_run=False)
+    assert r.returncode == 0, r.stderr
+    split = pd.read_csv(tmp_path / "results" / "aachen" / "splits.csv").set_index("name").split
+    assert split["query/night/nexus5x/IMG_001.jpg"] == "train" and split["query/night/nexus5x/IMG_004.jpg"] == "val"
+    assert (split.value_counts() == pd.Series({"test": 6, "train": 1, "val": 1})).all()  # 3 other night + 3 day
+    listed.write_text("query/night/nexus5x/IMG_002.jpg train\nquery/night/nexus5x/IMG_004.jpg val\n")
+    r = snakemake(tmp_path, cfg, "results/aachen/splits.csv")
+    assert r.returncode == 0 and "rule split:" in r.stdout + r.stderr, r.stderr
+
+
 def test_a_script_run_by_snakemake_may_import_pycolmap_first_and_write_a_png(tmp_path):
     """pycolmap 4.1/4.2 imported before zlib abort at the first compression (docs/design.md, "Dependencies");
     the pin keeps this working, and this test catches a bad upgrade."""

@@ -1,6 +1,7 @@
 """Seeded few-shot split: per target condition n_train training, n_val validation and the
-rest test queries (the paper's Aachen split: 20 / 16 / 62 of 98 night queries). Queries of
-other conditions are all test queries."""
+rest test queries (the paper's Aachen split: 20 / 16 / 62 of 98 night queries), or the
+training and validation images named in a list file. Queries of other conditions are all
+test queries."""
 from __future__ import annotations
 
 import hashlib
@@ -15,14 +16,18 @@ from .io.files import atomic_write
 SPLIT_COLUMNS = ["name", "condition", "split"]
 
 
-def make_split(dataset: Dataset, n_train: int, n_val: int, seed: int) -> pd.DataFrame:
+def make_split(dataset: Dataset, n_train: int, n_val: int, seed: int, file: str | Path | None = None) -> pd.DataFrame:
     """One row per image: name, condition, split in {train, val, test}.
 
     Train and val images come from the condition's training pool when the dataset has one
     (RobotCar CSC), otherwise from its queries. Each image's role is a function of its
     name, its condition and the seed only (`name_rank`), not of the list it comes in: a
     missing or added image changes no other image's role unless it was itself drawn.
+    With `file` (`read_split_file`), the images it names are the training and validation
+    images and n_train, n_val and seed are not used.
     """
+    if file is not None:
+        return _listed_split(dataset, read_split_file(file), Path(file))
     rows = []
     for condition, queries in dataset.queries.items():
         names = sorted(v.name for v in queries)
@@ -55,6 +60,53 @@ def make_split(dataset: Dataset, n_train: int, n_val: int, seed: int) -> pd.Data
             rows += [(n, condition, "train" if n in train else "val" if n in val else "test") for n in names]
         counts = {s: sum(1 for r in rows if r[1] == condition and r[2] == s) for s in ("train", "val", "test")}
         logger.info("split %s/%s: %s", dataset.name, condition, counts)
+    return pd.DataFrame(rows, columns=SPLIT_COLUMNS)
+
+
+def read_split_file(path: str | Path) -> dict[str, str]:
+    """A list of few-shot images: one `name role` per line (role train or val; the name as
+    in splits.csv, relative to the dataset root), `#` starts a comment."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: split list file not found (split.file in config.yaml); "
+                           "write one 'name train|val' per line or remove split.file to draw the split")
+    roles: dict[str, str] = {}
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        name, _, role = line.rpartition(" ")  # names may hold spaces, roles do not
+        name = name.strip()
+        if not name or role not in ("train", "val"):
+            raise DatasetError(f"{path}:{number}: expected 'name train|val', got {line!r}")
+        if roles.setdefault(name, role) != role:
+            raise DatasetError(f"{path}:{number}: {name} is listed as both {roles[name]} and {role}")
+    if not roles:
+        raise DatasetError(f"{path}: names no image; write one 'name train|val' per line")
+    return roles
+
+
+def _listed_split(dataset: Dataset, roles: dict[str, str], path: Path) -> pd.DataFrame:
+    rows, known = [], set()
+    for condition, queries in dataset.queries.items():
+        names = sorted(v.name for v in queries)
+        if condition not in dataset.target_conditions:
+            rows += [(n, condition, "test") for n in names]
+            continue
+        pool = sorted(v.name for v in dataset.training_pool.get(condition, []))
+        candidates = set(pool or names)
+        known |= candidates
+        listed = sorted(n for n in roles if n in candidates)
+        rows += [(n, condition, roles[n]) for n in listed if pool]  # a pool's images are no queries
+        rows += [(n, condition, roles.get(n, "test") if not pool else "test") for n in names]
+        counts = {s: sum(1 for r in rows if r[1] == condition and r[2] == s) for s in ("train", "val", "test")}
+        logger.info("split %s/%s from %s: %s", dataset.name, condition, path, counts)
+    unknown = sorted(set(roles) - known)
+    if unknown:
+        raise DatasetError(f"{path}: {len(unknown)} listed images are no image of a target condition "
+                           f"({', '.join(dataset.target_conditions)}) of {dataset.name}: {', '.join(unknown[:5])}"
+                           + (" ..." if len(unknown) > 5 else "") + "; name them as in splits.csv (relative to the "
+                           "dataset root, e.g. night/IMG_0001.jpg)")
     return pd.DataFrame(rows, columns=SPLIT_COLUMNS)
 
 

@@ -120,6 +120,13 @@ def manifest(*parts):
     return lambda w: [f"results/{w.dataset}/manifest/{p}.csv" for p in parts] + mapped_model(w)
 
 
+def split_list(w):
+    """The split's list file where the config names one (split.file), so that editing it
+    redraws the split."""
+    listed = DATASETS[w.dataset]["split"].get("file")
+    return [listed] if listed else []
+
+
 def manifest_fingerprint(w):
     """The manifest rule's rerun trigger, computed now, at DAG build (library:
     adaptloc.datasets.manifest). A synthetic dataset is the generate rule's output, which

@@ -45,6 +45,7 @@ rule manifest:
 rule split:
     input:
         manifest("queries"),
+        listed=split_list,
     output:
         "results/{dataset}/splits.csv",
     params:

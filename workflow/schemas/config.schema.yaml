@@ -488,6 +488,13 @@ $defs:
           n_train: {type: integer, minimum: 1, default: 20}
           n_val: {type: integer, minimum: 0, default: 16}
           seed: {type: integer, minimum: 0, default: 0}
+          file:
+            description: >-
+              a list file naming the few-shot images instead of drawing them: one 'name train|val'
+              per line (names as in splits.csv, relative to the dataset root); every other image of
+              a target condition is a test query, and n_train, n_val and seed are not used (the shots sweep
+              still reads n_train as its full point). No default: absent, the split is drawn
+            type: string
       cameras:
         description: >-
           (type colmap) one camera per folder, 'MODEL width height params...' by folder relative to the
