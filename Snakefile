@@ -27,6 +27,31 @@ include: "workflow/rules/online.smk"
 include: "workflow/rules/shards.smk"
 
 
+# Rules that take seconds (the manifests, whose fingerprints the Snakemake process computes
+# anyway, the split, the pose-based reference pairs, scoring, tables, reports) run in the
+# Snakemake process itself when jobs go to a cluster: a batch job would wait in the queue
+# longer than it runs.
+localrules:
+    manifest,
+    split,
+    reference_pairs,
+    evaluate,
+    evaluate_validation,
+    evaluate_online,
+    evaluate_online_after,
+    recall_table,
+    validation_table,
+    comparisons,
+    comparisons_seeds,
+    sweep_table,
+    online_poses,
+    online_rounds,
+    online_table,
+    report_recall,
+    report_training,
+    report_inliers,
+
+
 # A bare `snakemake` builds this: the embedded demo, which needs no download.
 rule all:
     default_target: True

@@ -10,13 +10,9 @@ from .workflow import snakemake, tiny_config, write_config
 METHODS = tiny_config()["methods"]
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    work = tmp_path_factory.mktemp("e2e")
-    cfg = write_config(work / "config.yaml", tiny_config())
-    r = snakemake(work, cfg, "all", dry_run=False, timeout=1500)
-    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    return work, cfg
+@pytest.fixture
+def run(tiny_run):
+    return tiny_run
 
 
 def test_recall_table_has_every_method_and_condition(run):
@@ -146,8 +142,9 @@ def test_map_points_lie_on_the_rendered_surfaces(run):
 
 
 def test_sharded_stages_write_the_same_bytes(run, tmp_path):
-    """Extraction, matching and localization in 3 shards each, gathered: the same files as
-    one job per stage (the localization log up to its timings)."""
+    """Extraction, matching and localization in 3 shards each (one file of each sharded
+    rule), gathered: the same files as one job per stage (the localization log up to its
+    timings)."""
     import shutil
 
     import numpy as np
@@ -156,9 +153,9 @@ def test_sharded_stages_write_the_same_bytes(run, tmp_path):
     sharded = tmp_path / "sharded"
     shutil.copytree(work, sharded, symlinks=True)
     results = sharded / "results" / "tiny"
-    targets = ["features/xfeat-db.h5", "features/sift-db.h5", "features/pretrained-queries.h5", "features/finetune-queries.h5",
-               "matches/xfeat-db.h5", "matches/sift-db.h5", "matches/sift-registration.h5", "matches/pretrained-queries.h5",
-               "matches/finetune-queries.h5", "pretrained/poses.txt", "pretrained/localization.h5"]
+    # One file of each sharded rule (the others run the same rule on other inputs).
+    targets = ["features/xfeat-db.h5", "features/pretrained-queries.h5", "features/finetune-queries.h5", "matches/xfeat-db.h5",
+               "matches/sift-registration.h5", "matches/pretrained-queries.h5", "pretrained/poses.txt", "pretrained/localization.h5"]
     for t in targets:
         (results / t).unlink()
     config = yaml.safe_load(cfg.read_text()) | {"shards": 3}

@@ -1,7 +1,12 @@
 """The tiny synthetic DAG as SLURM batch jobs: profiles/slurm with
 snakemake-executor-plugin-slurm on a one-node SLURM cluster started on this machine
-(tests/slurm/setup.sh), against the same config run locally with profiles/local. Everything
-is seeded, so the two recall tables must be equal exactly.
+(tests/slurm/setup.sh), against the same config run locally with profiles/local (the
+end-to-end tests' run). Everything is seeded, so the outputs must be equal exactly.
+
+The batch run builds the pretrained network's recall and the `ours` network: the reference
+side, the SIFT model, registration, training and the query side, sharded, as batch jobs.
+The finetune and adapted query chains are the same rules again, so they are left out:
+every level of the DAG costs the executor's status polling (tens of seconds).
 
 Needs root (slurmctld and slurmd run as root) and Debian's slurm-wlm and munge, which the
 setup script installs with apt-get when they are missing; skipped where neither is possible.
@@ -9,20 +14,19 @@ setup script installs with apt-get when they are missing; skipped where neither 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
 
-from .test_end_to_end import METHODS
 from .workflow import PROJECT, snakemake, tiny_config, write_config
 
 SLURM_SCRIPTS = PROJECT / "tests" / "slurm"
-TARGET = "results/tiny/recall.csv"
+TARGETS = ("results/tiny/pretrained/recall.csv", "results/tiny/adaptation/ours/night/model.pt")
 MARKER = "# One-node test cluster written by tests/slurm/setup.sh."
 SLURM_CONF = Path("/etc/slurm/slurm.conf")
 TIMEOUT = 1500
@@ -100,30 +104,32 @@ def failure_details(work: Path, r: subprocess.CompletedProcess, state: Path | No
 
 
 @pytest.fixture(scope="module")
-def runs(cluster, tmp_path_factory):
-    """The tiny DAG to results/tiny/recall.csv twice, side by side (SLURM's polling
-    leaves the cores idle part of the time): as SLURM jobs, and locally."""
+def runs(cluster, tiny_run, tmp_path_factory):
+    """TARGETS as SLURM jobs, beside the local run of the same config (tiny_run)."""
     state, cpus, mem_mb = cluster
-    slurm_work, local_work = tmp_path_factory.mktemp("slurm-run"), tmp_path_factory.mktemp("local-run")
+    local_work, _ = tiny_run
+    slurm_work = tmp_path_factory.mktemp("slurm-run")
+    # The generated dataset of the local run (the generator is tested on its own): one level
+    # of the DAG fewer to poll for.
+    shutil.copytree(local_work / "datasets", slurm_work / "datasets")
     profile = slurm_profile(tmp_path_factory.mktemp("profile") / "slurm", cpus, mem_mb)
-    config = tiny_config()
-    with ThreadPoolExecutor(2) as pool:
-        slurm = pool.submit(snakemake, slurm_work, write_config(slurm_work / "config.yaml", config),
-                            "--profile", str(profile), TARGET, dry_run=False, timeout=TIMEOUT)
-        local = pool.submit(snakemake, local_work, write_config(local_work / "config.yaml", config),
-                            "--profile", str(PROJECT / "profiles" / "local"), TARGET, dry_run=False, timeout=TIMEOUT)
-        slurm, local = slurm.result(), local.result()
-    assert local.returncode == 0, "local run failed:\n" + failure_details(local_work, local)
+    slurm = snakemake(slurm_work, write_config(slurm_work / "config.yaml", tiny_config()), "--profile", str(profile), *TARGETS,
+                      dry_run=False, timeout=TIMEOUT)
     assert slurm.returncode == 0, "SLURM run failed:\n" + failure_details(slurm_work, slurm, state)
     return slurm_work, slurm, local_work, yaml.safe_load((profile / "config.yaml").read_text())
 
 
 def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
+    """Every job but the Snakefile's localrules (gathers, scoring) is a batch job with the
+    profile's CPUs and memory."""
     _, slurm, _, profile = runs
     log = slurm.stdout + slurm.stderr
     submitted = log.count("has been submitted with SLURM jobid")
+    local = re.findall(r"^localrule (\w+):$", log, flags=re.M)
     steps = [line for line in log.splitlines() if "steps (100%) done" in line]
-    assert steps and submitted == int(steps[-1].split()[2]), log[-3000:]
+    assert steps and submitted + len(local) == int(steps[-1].split()[2]), log[-3000:]
+    assert {"manifest", "gather_reference_features", "gather_localize", "evaluate"} <= set(local), local
+    assert "rule generate_tiny:" not in log  # the local run's dataset
     # Finished jobs stay in squeue for MinJobAge; sbatch's comment is rule_<rule>[_wildcards_...].
     jobs = run(["squeue", "-h", "--states=all", "-o", "%k|%C|%m|%T"]).stdout.splitlines()
     seen = set()
@@ -131,25 +137,30 @@ def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
         comment, job_cpus, job_mem, job_state = job.split("|")
         rule = comment.removeprefix("rule_").split("_wildcards_")[0]
         if rule not in profile["set-resources"]:
-            continue  # generate_tiny: the rule's own resources
+            continue  # a rule with its own resources
         assert job_state == "COMPLETED", job
         assert int(job_cpus) == profile["set-threads"][rule], job
         assert job_mem == f"{profile['set-resources'][rule]['mem_mb']}M", job
         seen.add(rule)
-    assert {"reference_features_shard", "gather_reference_features", "sfm", "adapt", "localize_shard", "gather_localize",
-            "recall_table"} <= seen, jobs
+    assert {"reference_features_shard", "reference_matches_shard", "sfm", "registration", "correspondences", "adapt",
+            "query_matches_shard", "localize_shard"} <= seen, jobs
+    assert not seen & set(local), "a localrule went to SLURM"
 
 
-def test_slurm_recall_equals_the_local_runs(runs):
+def test_slurm_outputs_equal_the_local_runs(runs):
+    import torch
+
     slurm_work, _, local_work, _ = runs
-    slurm = pd.read_csv(slurm_work / TARGET)
-    local = pd.read_csv(local_work / TARGET)
-    assert set(local.method) == set(METHODS)
-    assert slurm.recall.tolist() == local.recall.tolist()
+    slurm, local = (pd.read_csv(w / TARGETS[0]) for w in (slurm_work, local_work))
     pd.testing.assert_frame_equal(slurm, local, check_exact=True)
-    for method in METHODS:
-        poses = f"results/tiny/{method}/poses.txt"
-        assert (slurm_work / poses).read_text() == (local_work / poses).read_text(), method
+    poses = "results/tiny/pretrained/poses.txt"
+    assert (slurm_work / poses).read_text() == (local_work / poses).read_text()
     # Sharded as SLURM jobs and gathered, one job each locally: the same bytes.
-    for name in ("features/xfeat-db.h5", "features/pretrained-queries.h5", "matches/xfeat-db.h5", "matches/finetune-queries.h5"):
+    for name in ("features/xfeat-db.h5", "features/pretrained-queries.h5", "matches/xfeat-db.h5",
+                 "matches/sift-registration.h5", "matches/pretrained-queries.h5"):
         assert (slurm_work / "results/tiny" / name).read_bytes() == (local_work / "results/tiny" / name).read_bytes(), name
+    # The network trained in a batch job: the same weights.
+    slurm_model, local_model = (torch.load(w / TARGETS[1], map_location="cpu", weights_only=False) for w in (slurm_work, local_work))
+    assert slurm_model["state_dict"].keys() == local_model["state_dict"].keys() and local_model["state_dict"]
+    for key, weights in local_model["state_dict"].items():
+        assert torch.equal(slurm_model["state_dict"][key], weights), key

@@ -43,10 +43,7 @@ default-resources:
 # CPUs per job (sbatch --cpus-per-task); the scripts use this many threads.
 set-threads:
   generate_demo: 4
-  manifest: 1
-  split: 1
   reference_features: 8
-  reference_pairs: 1
   reference_matches: 8
   sfm: 1                       # one thread: bit-identical models on every run (triangulate_model)
   vocabulary: 8
@@ -65,7 +62,7 @@ set-threads:
   validation_matches: 4
   localize: 2
   localize_validation: 2
-  # the shards of a stage (config shards > 1) and their gathers
+  # the shards of a stage (config shards > 1)
   reference_features_shard: 8
   pretrained_query_features_shard: 8
   adapted_query_features_shard: 8
@@ -73,19 +70,8 @@ set-threads:
   registration_matches_shard: 4
   query_matches_shard: 8
   localize_shard: 2
-  gather_reference_features: 1
-  gather_pretrained_query_features: 1
-  gather_adapted_query_features: 1
-  gather_reference_matches: 1
-  gather_registration_matches: 1
-  gather_query_matches: 1
-  gather_localize: 1
-  evaluate: 1
-  evaluate_validation: 1
-  recall_table: 1
-  validation_table: 1
-  report_recall: 1
-  report_training: 1
+  # The manifests, the split, reference_pairs, the gathers, scoring, tables and reports are
+  # the Snakefile's localrules: they run in the snakemake process on the login node.
 
 # Memory (MB) and wall time (minutes) per rule.
 # A GPU: set `device: auto` (the default) or `cuda` in config.yaml and uncomment a rule's
@@ -96,20 +82,11 @@ set-resources:
   generate_demo:
     mem_mb: 8000
     runtime: 60
-  manifest:                    # a stat of every dataset file (manifest: content reads them all)
-    mem_mb: 2000
-    runtime: 60
-  split:
-    mem_mb: 2000
-    runtime: 10
   reference_features:          # every reference image through the network
     mem_mb: 16000
     runtime: 720
     # gres: "gpu:1"
     # slurm_partition: "gpu"
-  reference_pairs:
-    mem_mb: 8000
-    runtime: 60
   reference_matches:           # num_pairs x reference images pairs
     mem_mb: 16000
     runtime: 720
@@ -185,36 +162,3 @@ set-resources:
   localize_shard:              # loads the map: its memory does not shrink with the shard
     mem_mb: 32000
     runtime: 120
-  gather_reference_features:   # reads the shards and writes one file, a group at a time
-    mem_mb: 4000
-    runtime: 120
-  gather_pretrained_query_features:
-    mem_mb: 4000
-    runtime: 60
-  gather_adapted_query_features:
-    mem_mb: 4000
-    runtime: 60
-  gather_reference_matches:
-    mem_mb: 4000
-    runtime: 120
-  gather_registration_matches:
-    mem_mb: 4000
-    runtime: 60
-  gather_query_matches:
-    mem_mb: 4000
-    runtime: 60
-  gather_localize:
-    mem_mb: 4000
-    runtime: 30
-  evaluate:
-    mem_mb: 4000
-    runtime: 30
-  recall_table:
-    mem_mb: 2000
-    runtime: 10
-  report_recall:
-    mem_mb: 2000
-    runtime: 10
-  report_training:
-    mem_mb: 8000
-    runtime: 30

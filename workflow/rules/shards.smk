@@ -57,6 +57,16 @@ if SHARDS > 1:
     ruleorder: gather_registration_matches > registration_matches
     ruleorder: gather_query_matches > query_matches
     ruleorder: gather_localize > localize
+    # A gather copies its shards into one file: on a cluster it runs in the Snakemake
+    # process (the shared file system is there) instead of waiting in the queue.
+    localrules:
+        gather_reference_features,
+        gather_pretrained_query_features,
+        gather_adapted_query_features,
+        gather_reference_matches,
+        gather_registration_matches,
+        gather_query_matches,
+        gather_localize,
 
     _FEATURES = {
         "reference_features": ("results/{dataset}/features/{backbone}-db.h5", "results/{dataset}/shards/{backbone}-db/{shard}.h5"),
