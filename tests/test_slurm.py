@@ -120,7 +120,7 @@ def runs(cluster, tiny_run, tmp_path_factory):
 
 
 def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
-    """Every job but the Snakefile's localrules (gathers, scoring) is a batch job with the
+    """Every job but the Snakefile's localrules (manifests, gathers, scoring) is a batch job with the
     profile's CPUs and memory."""
     _, slurm, _, profile = runs
     log = slurm.stdout + slurm.stderr
