@@ -44,7 +44,7 @@ def test_a_list_file_names_the_few_shot_images(tmp_path):
     ds = load_dataset("a", "aachen", tmp_path, ["night"])
     listed = tmp_path / "few_shot.txt"
     listed.write_text("# my picks\nquery/night/nexus5x/IMG_003.jpg train\nquery/night/nexus5x/IMG_005.jpg val  # a dusk shot\n\n"
-                      "query/night/nexus5x/IMG_000.jpg train\n")
+                      "query/night/nexus5x/IMG_000.jpg\ttrain\n")
     split = make_split(ds, n_train=20, n_val=16, seed=0, file=listed).set_index("name").split
     assert split["query/night/nexus5x/IMG_003.jpg"] == split["query/night/nexus5x/IMG_000.jpg"] == "train"
     assert split["query/night/nexus5x/IMG_005.jpg"] == "val"

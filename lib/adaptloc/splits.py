@@ -5,6 +5,7 @@ test queries."""
 from __future__ import annotations
 
 import hashlib
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -75,8 +76,8 @@ def read_split_file(path: str | Path) -> dict[str, str]:
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
-        name, _, role = line.rpartition(" ")  # names may hold spaces, roles do not
-        name = name.strip()
+        # The role is the last word (spaces or tabs before it); a name may hold spaces.
+        name, role = match.groups() if (match := re.fullmatch(r"(.+?)\s+(\S+)", line)) else ("", line)
         if not name or role not in ("train", "val"):
             raise DatasetError(f"{path}:{number}: expected 'name train|val', got {line!r}")
         if roles.setdefault(name, role) != role:
