@@ -53,6 +53,7 @@ def test_a_list_file_names_the_few_shot_images(tmp_path):
 
 @pytest.mark.parametrize("content, message", [
     ("query/night/nexus5x/IMG_000.jpg training\n", "few_shot.txt:1: expected 'name train\\|val'"),
+    ("# a role without a name\ntrain\n", "few_shot.txt:2: expected 'name train\\|val'"),
     ("query/night/nexus5x/IMG_000.jpg train\nquery/night/nexus5x/IMG_000.jpg val\n", "both train and val"),
     ("query/night/nexus5x/IMG_000.jpg train\nnight/IMG_9.jpg val\n", "1 listed images are no image of a target condition .*night/IMG_9.jpg"),
     ("query/day/milestone/day_000.jpg train\n", "1 listed images are no image of a target condition"),
