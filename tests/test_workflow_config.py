@@ -104,7 +104,7 @@ def test_a_split_list_file_gives_the_roles_and_editing_it_redraws_the_split(tmp_
     assert r.returncode == 0, r.stderr
     split = pd.read_csv(tmp_path / "results" / "aachen" / "splits.csv").set_index("name").split
     assert split["query/night/nexus5x/IMG_001.jpg"] == "train" and split["query/night/nexus5x/IMG_004.jpg"] == "val"
-    assert (split.value_counts() == pd.Series({"test": 6, "train": 1, "val": 1})).all()  # 3 other night + 3 day
+    assert split.value_counts().to_dict() == {"test": 6, "train": 1, "val": 1}  # 3 other night + 3 day
     listed.write_text("query/night/nexus5x/IMG_002.jpg train\nquery/night/nexus5x/IMG_004.jpg val\n")
     r = snakemake(tmp_path, cfg, "results/aachen/splits.csv")
     assert r.returncode == 0 and "rule split:" in r.stdout + r.stderr, r.stderr

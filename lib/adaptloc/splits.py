@@ -27,41 +27,55 @@ def make_split(dataset: Dataset, n_train: int, n_val: int, seed: int, file: str 
     With `file` (`read_split_file`), the images it names are the training and validation
     images and n_train, n_val and seed are not used.
     """
-    if file is not None:
-        return _listed_split(dataset, read_split_file(file), Path(file))
-    rows = []
+    listed = read_split_file(file) if file is not None else None
+    rows, known = [], set()
     for condition, queries in dataset.queries.items():
         names = sorted(v.name for v in queries)
         if condition not in dataset.target_conditions:
             rows += [(n, condition, "test") for n in names]
             continue
         pool = sorted(v.name for v in dataset.training_pool.get(condition, []))
-        from_pool = bool(pool)
-        candidates = pool if from_pool else names
-        needed = n_train + n_val + (0 if from_pool else 1)
-        if len(candidates) < needed and dataset.small_split_is_test:
-            logger.warning("split %s/%s: %d images cannot give %d train + %d val + at least 1 test: all are test queries, "
-                           "localized by the pretrained network; adaptation needs at least %d images of %s (and at least "
-                           "registration.min_train_images of its training images registered)",
-                           dataset.name, condition, len(candidates), n_train, n_val, needed, condition)
-            rows += [(n, condition, "test") for n in names]
-            continue
-        if len(candidates) < needed:
-            raise DatasetError(
-                f"{dataset.name}/{condition}: {len(candidates)} images cannot give "
-                f"{n_train} train + {n_val} val" + ("" if from_pool else " + at least 1 test")
-                + "; lower split.n_train / split.n_val in config.yaml"
-            )
-        order = sorted(candidates, key=lambda n: name_rank(n, condition, seed))
-        train, val = set(order[:n_train]), set(order[n_train : n_train + n_val])
-        if from_pool:
-            rows += [(n, condition, "train" if n in train else "val") for n in sorted(train | val)]
+        candidates = pool or names
+        if listed is None:
+            roles = _draw(dataset, condition, candidates, bool(pool), n_train, n_val, seed)
+        else:
+            known |= set(candidates)
+            roles = {n: listed[n] for n in candidates if n in listed}
+        if pool:  # a pool's images are no queries: its few-shot rows, then every query as a test query
+            rows += [(n, condition, roles[n]) for n in sorted(roles)]
             rows += [(n, condition, "test") for n in names]
         else:
-            rows += [(n, condition, "train" if n in train else "val" if n in val else "test") for n in names]
+            rows += [(n, condition, roles.get(n, "test")) for n in names]
         counts = {s: sum(1 for r in rows if r[1] == condition and r[2] == s) for s in ("train", "val", "test")}
-        logger.info("split %s/%s: %s", dataset.name, condition, counts)
+        logger.info("split %s/%s%s: %s", dataset.name, condition, f" from {file}" if listed is not None else "", counts)
+    unknown = sorted(set(listed or ()) - known)
+    if unknown:
+        raise DatasetError(f"{file}: {len(unknown)} listed images are no image of a target condition "
+                           f"({', '.join(dataset.target_conditions)}) of {dataset.name}: {', '.join(unknown[:5])}"
+                           + (" ..." if len(unknown) > 5 else "") + "; name them as in splits.csv (relative to the "
+                           "dataset root, e.g. night/IMG_0001.jpg)")
     return pd.DataFrame(rows, columns=SPLIT_COLUMNS)
+
+
+def _draw(dataset: Dataset, condition: str, candidates: list[str], from_pool: bool, n_train: int, n_val: int,
+          seed: int) -> dict[str, str]:
+    """The seeded train / val roles of one condition (by `name_rank`); none where a place
+    has too few images (all test queries), an error elsewhere."""
+    needed = n_train + n_val + (0 if from_pool else 1)
+    if len(candidates) < needed and dataset.small_split_is_test:
+        logger.warning("split %s/%s: %d images cannot give %d train + %d val + at least 1 test: all are test queries, "
+                       "localized by the pretrained network; adaptation needs at least %d images of %s (and at least "
+                       "registration.min_train_images of its training images registered)",
+                       dataset.name, condition, len(candidates), n_train, n_val, needed, condition)
+        return {}
+    if len(candidates) < needed:
+        raise DatasetError(
+            f"{dataset.name}/{condition}: {len(candidates)} images cannot give "
+            f"{n_train} train + {n_val} val" + ("" if from_pool else " + at least 1 test")
+            + "; lower split.n_train / split.n_val in config.yaml"
+        )
+    order = sorted(candidates, key=lambda n: name_rank(n, condition, seed))
+    return {n: "train" for n in order[:n_train]} | {n: "val" for n in order[n_train : n_train + n_val]}
 
 
 def read_split_file(path: str | Path) -> dict[str, str]:
@@ -85,30 +99,6 @@ def read_split_file(path: str | Path) -> dict[str, str]:
     if not roles:
         raise DatasetError(f"{path}: names no image; write one 'name train|val' per line")
     return roles
-
-
-def _listed_split(dataset: Dataset, roles: dict[str, str], path: Path) -> pd.DataFrame:
-    rows, known = [], set()
-    for condition, queries in dataset.queries.items():
-        names = sorted(v.name for v in queries)
-        if condition not in dataset.target_conditions:
-            rows += [(n, condition, "test") for n in names]
-            continue
-        pool = sorted(v.name for v in dataset.training_pool.get(condition, []))
-        candidates = set(pool or names)
-        known |= candidates
-        listed = sorted(n for n in roles if n in candidates)
-        rows += [(n, condition, roles[n]) for n in listed if pool]  # a pool's images are no queries
-        rows += [(n, condition, roles.get(n, "test") if not pool else "test") for n in names]
-        counts = {s: sum(1 for r in rows if r[1] == condition and r[2] == s) for s in ("train", "val", "test")}
-        logger.info("split %s/%s from %s: %s", dataset.name, condition, path, counts)
-    unknown = sorted(set(roles) - known)
-    if unknown:
-        raise DatasetError(f"{path}: {len(unknown)} listed images are no image of a target condition "
-                           f"({', '.join(dataset.target_conditions)}) of {dataset.name}: {', '.join(unknown[:5])}"
-                           + (" ..." if len(unknown) > 5 else "") + "; name them as in splits.csv (relative to the "
-                           "dataset root, e.g. night/IMG_0001.jpg)")
-    return pd.DataFrame(rows, columns=SPLIT_COLUMNS)
 
 
 def name_rank(name: str, condition: str, seed: int) -> str:
