@@ -1,4 +1,6 @@
 """Reference-side stages on data whose answer is known."""
+import math
+
 import h5py
 import numpy as np
 import pytest
@@ -47,6 +49,25 @@ def test_mutual_nearest_neighbours_is_symmetric():
     assert (m0[:120] == torch.arange(120)).float().mean() > 0.95
     strict, _ = mutual_nearest_neighbours(a, b, min_similarity=0.99)
     assert (strict >= 0).sum() < (m0 >= 0).sum() and torch.all(s0[strict >= 0] >= 0.99)
+
+
+def test_row_max_is_torch_max_bitwise_ties_and_partial_blocks_included():
+    """row_max must give torch.max's values and columns exactly, or matches change: the
+    first column of a tied maximum, a row of -inf (every candidate masked), a last partial
+    block, and a matrix too narrow for blocks."""
+    from adaptloc.reductions import row_max
+
+    g = torch.Generator().manual_seed(0)
+    for n, m in ((257, 4096), (9, 4100), (9, 129), (4, 100), (0, 300)):
+        sim = torch.randn(n, m, generator=g)
+        if n:
+            sim[0] = -math.inf
+            sim[-1, [3, m - 1]] = 9.0  # a tie across blocks
+            sim[-2, m - 1] = 9.0  # the maximum in the last column
+        for s in (sim, sim.round(decimals=1)):  # the rounded copy is full of ties
+            expected = torch.max(s, dim=1)
+            values, columns = row_max(s)
+            assert torch.equal(values, expected.values) and torch.equal(columns, expected.indices), (n, m)
 
 
 def test_matchers_equal_their_definitions_on_every_row():

@@ -12,6 +12,8 @@ from typing import Callable
 
 import torch
 
+from .reductions import row_max
+
 LOSSES = ("corres", "vw_coral", "cd_sos", "softmatch")
 
 # Largest similarity block (rows × candidates) the hardest-negative search holds at once.
@@ -105,7 +107,7 @@ def _hardest_negatives(query, query_pos, cand, cand_pos, safe_radius, grid=None)
             _fill_band_window(sim, query_pos[sl], cand_pos, order, xs, safe_radius)
         else:
             _fill_grid_window(sim, query_pos[sl], cand_pos, grid, safe_radius)
-        best, idx[sl] = sim.max(dim=1)
+        best, idx[sl] = row_max(sim)
         valid[sl] = best > -math.inf
     return idx, valid
 

@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from . import logger
 from .io.h5 import atomic_h5, open_h5, read_features, write_matches
+from .reductions import row_max
 
 
 _SCRATCH: dict[tuple, torch.Tensor] = {}
@@ -42,7 +43,7 @@ def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> 
     for i in range(0, len(x), chunk):
         sim = torch.mm(x[i : i + chunk], y.T, out=buf[: len(x[i : i + chunk])])
         if k == 1:
-            torch.max(sim, dim=1, keepdim=True, out=(values[i : i + chunk], indices[i : i + chunk]))
+            values[i : i + chunk, 0], indices[i : i + chunk, 0] = row_max(sim)
         else:
             torch.topk(sim, k, dim=1, out=(values[i : i + chunk], indices[i : i + chunk]))
     return values, indices

@@ -34,6 +34,7 @@ from .io.h5 import REBUILD, open_h5
 from .io.images import read_image
 from .losses import LOSSES, auto_weight, cd_sos_loss, corres_loss, softmatch_loss, vw_coral_loss
 from .matching import mutual_nearest_neighbours
+from .reductions import row_max
 
 
 SCORE_WEIGHTS = ("paper", "detached", "reference", "uniform")
@@ -330,7 +331,7 @@ def matching_quality(backbone: Backbone, pairs: list[Pair], cache: TargetCache, 
             correct += int((has_truth & (err <= threshold)).sum())
             mutual_with_truth += int(has_truth.sum())
             tgt_desc, _ = backbone.sample(d, p.tgt_xy)
-            nn = (tgt_desc @ p.ref_desc.T).argmax(1)
+            nn = row_max(tgt_desc @ p.ref_desc.T)[1]
             right += int(((p.ref_xy[nn] - p.ref_xy[p.src_index]).norm(dim=1) <= threshold).sum())
             total += len(tgt_desc)
             n = len(tgt_desc)
