@@ -235,9 +235,11 @@ def test_dry_run_of_a_place_maps_it_first_unless_it_has_a_model(tmp_path):
     r = snakemake(tmp_path, cfg, "results/place/report/inliers.md", "results/place/recall.csv")
     assert r.returncode == 0, r.stderr
     out = r.stdout + r.stderr
-    for rule in ("mapping_features", "mapping_pairs", "mapping_matches", "mapping", "sfm", "localize", "report_inliers"):
+    for rule in ("reference_features", "mapping_pairs", "mapping_matches", "mapping", "sfm", "localize", "report_inliers"):
         assert f"rule {rule}:" in out
     assert out.count("rule mapping:") == 1 and "results/place/sfm/mapped" in out
+    # SIFT is extracted once: mapping and the registration map read the same file.
+    assert out.count("output: results/place/features/sift-db.h5") == 1 and "features/sift-mapping.h5" not in out
     # With a model of its own the place is not mapped.
     views = [View(v.name.split("/", 1)[1], v.camera, random_pose(np.random.default_rng(i)))
              for i, v in enumerate(place(tmp_path / "datasets" / "place").references)]

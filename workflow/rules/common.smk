@@ -64,12 +64,31 @@ def place_model(dataset):
     return str(own) if has_model(own) else f"results/{dataset}/sfm/mapped"
 
 
+def maps_itself(dataset):
+    """A colmap dataset without a model of its own: the mapping rule gives its poses."""
+    return DATASETS[dataset]["type"] == "colmap" and place_model(dataset).startswith("results/")
+
+
 def mapped_model(w):
     """The mapping rule's model, for the stages that load a colmap dataset without a model
     of its own (its references have poses only once it is mapped); nothing otherwise."""
-    if DATASETS[w.dataset]["type"] != "colmap" or not place_model(w.dataset).startswith("results/"):
-        return []
-    return [place_model(w.dataset)]
+    return [place_model(w.dataset)] if maps_itself(w.dataset) else []
+
+
+def extracted_before_mapping(w):
+    """SIFT of a place that maps itself: extracted from every reference photo before the
+    mapping, which reads the same file as the registration map (one extraction)."""
+    return w.backbone == "sift" and maps_itself(w.dataset)
+
+
+def reference_features_manifest(w):
+    if extracted_before_mapping(w):
+        return [f"results/{w.dataset}/manifest/reference.csv"]
+    return manifest("reference")(w)
+
+
+def reference_features_dataset(w):
+    return unposed_dataset_params(w) if extracted_before_mapping(w) else dataset_params(w)
 
 
 def unposed_dataset_params(w):

@@ -8,11 +8,11 @@
 
 rule reference_features:
     input:
-        manifest("reference"),
+        reference_features_manifest,
     output:
         "results/{dataset}/features/{backbone}-db.h5",
     params:
-        dataset=dataset_params,
+        dataset=reference_features_dataset,
         options=lambda w: canonical(config["backbones"][w.backbone]),
         device=config["device"],
     log:
@@ -101,31 +101,11 @@ rule vocabulary:
 
 
 # Mapping reads the reference manifest by path: manifest() adds the mapped model itself.
-rule mapping_features:
-    input:
-        "results/{dataset}/manifest/reference.csv",
-    output:
-        "results/{dataset}/features/{backbone}-mapping.h5",
-    wildcard_constraints:
-        backbone="sift",
-    params:
-        dataset=unposed_dataset_params,
-        options=lambda w: canonical(config["backbones"][w.backbone]),
-        device=config["device"],
-    log:
-        "results/{dataset}/logs/features-{backbone}-mapping.log",
-    threads: 2
-    resources:
-        mem_mb=4000,
-        runtime=60,
-    script:
-        "../scripts/reference_features.py"
-
-
+# Its SIFT features are features/sift-db.h5 (reference_features_manifest, common.smk).
 rule mapping_pairs:
     input:
         dataset="results/{dataset}/manifest/reference.csv",
-        features="results/{dataset}/features/sift-mapping.h5",
+        features="results/{dataset}/features/sift-db.h5",
     output:
         "results/{dataset}/pairs/mapping.txt",
     params:
@@ -143,7 +123,7 @@ rule mapping_pairs:
 
 rule mapping_matches:
     input:
-        features="results/{dataset}/features/{backbone}-mapping.h5",
+        features="results/{dataset}/features/{backbone}-db.h5",
         pairs="results/{dataset}/pairs/mapping.txt",
     output:
         "results/{dataset}/matches/{backbone}-mapping.h5",
@@ -165,7 +145,7 @@ rule mapping_matches:
 rule mapping:
     input:
         dataset="results/{dataset}/manifest/reference.csv",
-        features="results/{dataset}/features/sift-mapping.h5",
+        features="results/{dataset}/features/sift-db.h5",
         matches="results/{dataset}/matches/sift-mapping.h5",
         pairs="results/{dataset}/pairs/mapping.txt",
     output:
