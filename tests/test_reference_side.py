@@ -70,6 +70,26 @@ def test_row_max_is_torch_max_bitwise_ties_and_partial_blocks_included():
             assert torch.equal(values, expected.values) and torch.equal(columns, expected.indices), (n, m)
 
 
+def test_row_top2_gives_topk_values_bitwise_and_the_unique_best_column():
+    """SIFT's ratio test reads both values and the best column: they must be topk's (a
+    tie for the best fails the ratio test, so its columns' order does not matter)."""
+    from adaptloc.reductions import row_top2
+
+    g = torch.Generator().manual_seed(0)
+    for n, m in ((257, 8192), (9, 4100), (9, 129), (4, 100), (0, 300)):
+        sim = torch.randn(n, m, generator=g)
+        if n > 2:
+            sim[-1, [3, m - 1]] = 9.0  # the two largest in the first and the last block
+            sim[-2, [5, 6]] = 9.0  # both in one block
+        for s in (sim, sim.round(decimals=1)):
+            expected = torch.topk(s, 2, dim=1)
+            values, columns = row_top2(s)
+            assert torch.equal(values, expected.values), (n, m)
+            unique = values[:, 0] > values[:, 1]
+            assert torch.equal(columns[unique, 0], expected.indices[unique, 0]), (n, m)
+            assert torch.equal(s.gather(1, columns), values)  # the columns hold those values
+
+
 def test_matchers_equal_their_definitions_on_every_row():
     """Both matchers restrict the reverse search to the columns chosen from desc0's side;
     the result must equal the full two-way definition written out in numpy."""

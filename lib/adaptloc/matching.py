@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from . import logger
 from .io.h5 import atomic_h5, open_h5, read_features, write_matches
-from .reductions import row_max
+from .reductions import row_max, row_top2
 
 
 _SCRATCH: dict[tuple, torch.Tensor] = {}
@@ -44,6 +44,8 @@ def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> 
         sim = torch.mm(x[i : i + chunk], y.T, out=buf[: len(x[i : i + chunk])])
         if k == 1:
             values[i : i + chunk, 0], indices[i : i + chunk, 0] = row_max(sim)
+        elif k == 2:
+            values[i : i + chunk], indices[i : i + chunk] = row_top2(sim)
         else:
             torch.topk(sim, k, dim=1, out=(values[i : i + chunk], indices[i : i + chunk]))
     return values, indices
