@@ -209,3 +209,58 @@ def test_online_streams_score_on_arrival_and_rerun_from_the_round_an_option_chan
     assert out.count("rule online_adapt:") == 4  # both rounds of both streams
     assert "batch=round1" not in out and "round=1, condition=night" in out  # round 1's queries are not localized again
     assert "rule adapt:" not in out and "rule query_matches:" not in out  # nothing upstream
+
+
+def test_a_place_with_its_colmap_model_localizes_as_the_aachen_adapter(run):
+    """The tiny scene laid out as a place of one's own (dataset type colmap): its COLMAP
+    model as reference_model/, the night photos in night/ with one camera per folder and
+    a ground-truth file, the aachen path's few-shot images in a split file. The pretrained
+    network must give the same night poses and recall as through the synthetic (Aachen
+    v1.1 layout) adapter: the two paths read the same poses, images and cameras."""
+    import numpy as np
+
+    from adaptloc.geometry import pose_errors
+    from adaptloc.io.poses import read_poses, write_poses
+
+    work, cfg = run
+    tiny = work / "datasets" / "tiny"
+    place = work / "datasets" / "tinyplace"
+    (place / "reference").mkdir(parents=True)
+    (place / "ground_truth").mkdir()
+    # Model image names are db/…, so reference/db/ is the database folder.
+    (place / "reference" / "db").symlink_to(tiny / "images_upright" / "db")
+    (place / "reference_model").symlink_to(tiny / "3D-models" / "aachen_v_1_1")
+    (place / "night").symlink_to(tiny / "images_upright" / "query" / "night")
+    lines = (tiny / "queries" / "night_time_queries_with_intrinsics.txt").read_text().split("\n")
+    cameras = {tuple(line.split()[1:]) for line in lines if line.strip()}
+    assert len(cameras) == 1  # one camera for the folder
+    folders = {line.split()[0].rsplit("/", 1)[0] for line in lines if line.strip()}
+    assert folders == {"query/night/synthphone"}
+    truth = read_poses(tiny / "ground_truth" / "night.txt")
+    write_poses({f"synthphone/{n}": p for n, p in truth.items()}, place / "ground_truth" / "night.txt")
+    split = pd.read_csv(work / "results" / "tiny" / "splits.csv")
+    few = split[(split.condition == "night") & split.split.isin(["train", "val"])]
+    (work / "tinyplace-split.txt").write_text("".join(f"{n.removeprefix('query/')} {s}\n" for n, s in zip(few.name, few.split)))
+
+    config = yaml.safe_load(cfg.read_text())
+    config["datasets"]["tinyplace"] = dict(
+        type="colmap", root="datasets/tinyplace", target_conditions=["night"],
+        split=dict(config["datasets"]["tiny"]["split"], file="tinyplace-split.txt"),
+        cameras={"night/synthphone": " ".join(cameras.pop())})
+    both = write_config(work / "with-place.yaml", config)
+    r = snakemake(work, both, "results/tinyplace/pretrained/recall.csv", dry_run=False)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+
+    place_split = pd.read_csv(work / "results" / "tinyplace" / "splits.csv")
+    test = split[(split.condition == "night") & (split.split == "test")].name.str.removeprefix("query/")
+    assert sorted(place_split[place_split.split == "test"].name) == sorted(test)
+    recall = {d: pd.read_csv(work / "results" / d / "pretrained" / "recall.csv") for d in ("tiny", "tinyplace")}
+    night = {d: r[r.condition == "night"].set_index("threshold_m").recall for d, r in recall.items()}
+    assert night["tiny"].equals(night["tinyplace"]), night
+    ours = read_poses(work / "results" / "tinyplace" / "pretrained" / "poses.txt")
+    theirs = read_poses(work / "results" / "tiny" / "pretrained" / "poses.txt")
+    assert len(test) and all(f"synthphone/{n.rsplit('/', 1)[1]}" in ours for n in test)
+    for n in test:
+        n = n.rsplit("/", 1)[1]
+        dt, dr = pose_errors(ours[f"synthphone/{n}"], theirs[n])
+        assert dt < 1e-6 and dr < 1e-3, (n, dt, dr)  # the same poses (measured: identical to print precision)
