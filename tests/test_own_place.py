@@ -17,7 +17,7 @@ from adaptloc.registration import TooFewImagesError, check_enough_kept
 from adaptloc.splits import make_split
 
 from .conftest import shared_data
-from .fixtures import pipeline_options, random_pose
+from .fixtures import CAMERA, pipeline_options, random_pose
 from .workflow import snakemake, write_config
 
 
@@ -120,6 +120,25 @@ def test_few_target_images_are_all_test_queries_and_adaptation_says_what_it_need
     assert "adaptation needs at least 37 images of night" in caplog.text
     with pytest.raises(TooFewImagesError, match=r"drew no training images.*min_train_images = 5"):
         check_enough_kept([], 5, tmp_path / "registration.h5")
+
+
+def test_a_reconstruction_in_pieces_keeps_the_largest_and_names_the_rest(tmp_path, caplog):
+    """A scene that falls apart gives pycolmap several models: the largest is the map, and
+    every image outside it (in a smaller model or in none) is named as unregistered."""
+    import pycolmap
+
+    from adaptloc.mapping import largest_reconstruction
+
+    rng = np.random.default_rng(0)
+    big, small = ["a/1.jpg", "a/2.jpg", "a/3.jpg", "a/4.jpg"], ["a/4.jpg", "b/1.jpg", "b/2.jpg"]  # a/4 in both
+    models = {k: pycolmap.Reconstruction(str(write_views_model([View(n, CAMERA, random_pose(rng)) for n in names], tmp_path / str(k))))
+              for k, names in enumerate([small, big])}
+    with caplog.at_level("WARNING", logger="adaptloc"):
+        rec, registered, unregistered = largest_reconstruction(models, big + ["b/1.jpg", "b/2.jpg", "c/never.jpg"])
+    assert rec.num_reg_images() == 4 and registered == set(big)
+    assert unregistered == ["b/1.jpg", "b/2.jpg", "c/never.jpg"]
+    assert "reconstruction 2 of 2 (3 images) is not used; its 2 images outside the largest count as unregistered: " \
+           "b/1.jpg, b/2.jpg" in caplog.text
 
 
 # Real photographs ------------------------------------------------------------------------------

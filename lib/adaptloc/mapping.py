@@ -90,6 +90,21 @@ def _database(views, sources, prefix, features_path, matches_path, pairs, databa
     return ids
 
 
+def largest_reconstruction(models: dict, names: list[str]):
+    """The reconstruction with the most registered images of pycolmap's `models` (a scene
+    that falls apart gives several), its registered image names, and every other name of
+    `names` as unregistered; each model left out is named in the log with its images."""
+    ordered = sorted(models.values(), key=lambda r: -r.num_reg_images())
+    rec = ordered[0]
+    registered = {rec.images[i].name for i in rec.reg_image_ids()}
+    for k, other in enumerate(ordered[1:], 2):
+        theirs = sorted(other.images[i].name for i in other.reg_image_ids())
+        only = [n for n in theirs if n not in registered]  # models may share images (COLMAP's max_model_overlap)
+        logger.warning("reconstruction %d of %d (%d images) is not used; its %d images outside the largest count as "
+                       "unregistered: %s", k, len(ordered), len(theirs), len(only), ", ".join(only) or "none")
+    return rec, registered, sorted(n for n in names if n not in registered)
+
+
 def map_images(views: list[View], sources: dict[str, str], image_root: Path, features_path: Path, matches_path: Path,
                pairs: list[tuple[str, str]], output: Path, *, min_num_matches: int, min_inliers: int,
                init_min_num_inliers: int, init_min_tri_angle: float, seed: int, threads: int) -> Path:
@@ -139,15 +154,7 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         if not models:
             raise DatasetError(f"{folder}: incremental mapping found no initial pair among {verified} matching pairs "
                                f"of its {len(views)} images; add photos with more overlap (a few metres apart, same scene)")
-        ordered = sorted(models.values(), key=lambda r: -r.num_reg_images())
-        rec = ordered[0]
-        registered = {rec.images[i].name for i in rec.reg_image_ids()}
-        for k, other in enumerate(ordered[1:], 2):
-            names = sorted(other.images[i].name for i in other.reg_image_ids())
-            only = [n for n in names if n not in registered]  # models may share images (COLMAP's max_model_overlap)
-            logger.warning("reconstruction %d of %d (%d images) is not used; its %d images outside the largest count as "
-                           "unregistered: %s", k, len(ordered), len(names), len(only), ", ".join(only) or "none")
-        unregistered = sorted(v.name[len(prefix):] for v in views if v.name[len(prefix):] not in registered)
+        rec, registered, unregistered = largest_reconstruction(models, [v.name[len(prefix):] for v in views])
         logger.info("mapping: %d of %d images registered, %d points, mean track length %.2f, mean reprojection error "
                     "%.3f px (%.1f s); units are the reconstruction's own, not metres",
                     len(registered), len(views), rec.num_points3D(), rec.compute_mean_track_length(),
