@@ -217,8 +217,6 @@ def test_a_place_with_its_colmap_model_localizes_as_the_aachen_adapter(run):
     a ground-truth file, the aachen path's few-shot images in a split file. The pretrained
     network must give the same night poses and recall as through the synthetic (Aachen
     v1.1 layout) adapter: the two paths read the same poses, images and cameras."""
-    import numpy as np
-
     from adaptloc.geometry import pose_errors
     from adaptloc.io.poses import read_poses, write_poses
 

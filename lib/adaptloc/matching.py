@@ -31,12 +31,14 @@ def _scratch(rows: int, cols: int, dtype: torch.dtype, device: torch.device) -> 
 
 
 def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
-    """The k largest values of each row of x @ yᵀ and their columns (N×k each).
+    """The k largest values (k = 1 or 2) of each row of x @ yᵀ and their columns (N×k each).
 
     x: N×D, y: M×D. Computed `chunk` rows at a time through one reused buffer: a fresh
     N×M similarity matrix costs more in page faults than its product (measured ≈ 3× the
     whole MNN at 4096², 2 cores), and a chunk stays in cache for its reduction.
     """
+    if k not in (1, 2):
+        raise ValueError(f"row_top gives the 1 or 2 nearest neighbours, not {k}")
     buf = _scratch(min(chunk, len(x)), len(y), x.dtype, x.device)
     values = torch.empty(len(x), k, dtype=x.dtype, device=x.device)
     indices = torch.empty(len(x), k, dtype=torch.long, device=x.device)
@@ -44,10 +46,8 @@ def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> 
         sim = torch.mm(x[i : i + chunk], y.T, out=buf[: len(x[i : i + chunk])])
         if k == 1:
             values[i : i + chunk, 0], indices[i : i + chunk, 0] = row_max(sim)
-        elif k == 2:
-            values[i : i + chunk], indices[i : i + chunk] = row_top2(sim)
         else:
-            torch.topk(sim, k, dim=1, out=(values[i : i + chunk], indices[i : i + chunk]))
+            values[i : i + chunk], indices[i : i + chunk] = row_top2(sim)
     return values, indices
 
 

@@ -23,8 +23,8 @@ def row_max(sim: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     if m < 2 * _BLOCK or n == 0:
         return torch.max(sim, dim=1)
     values, block = torch.max(_block_maxima(sim), dim=1)
-    # Columns of the chosen block; past the last column they repeat it, after its own place.
-    cols = (block[:, None] * _BLOCK + torch.arange(_BLOCK, device=sim.device)).clamp_(max=m - 1)
+    # Past the last column the block repeats it, after its own place.
+    cols = _block_columns(block[:, None]).clamp_(max=m - 1)
     inner = torch.argmax(torch.gather(sim, 1, cols), dim=1)
     return values, torch.gather(cols, 1, inner[:, None])[:, 0]
 
@@ -36,6 +36,11 @@ def _block_maxima(sim: torch.Tensor) -> torch.Tensor:
     if full < sim.shape[1]:  # the last, partial block
         maxima = torch.cat([maxima, torch.amax(sim[:, full:], dim=1, keepdim=True)], dim=1)
     return maxima
+
+
+def _block_columns(blocks: torch.Tensor) -> torch.Tensor:
+    """N×(B·_BLOCK): the columns of each row's B blocks `blocks` (N×B), block after block."""
+    return (blocks[:, :, None] * _BLOCK + torch.arange(_BLOCK, device=blocks.device)).flatten(1)
 
 
 def row_top2(sim: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -50,7 +55,7 @@ def row_top2(sim: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     if m < 2 * _BLOCK or n == 0:
         return torch.topk(sim, 2, dim=1)
     blocks = torch.topk(_block_maxima(sim), 2, dim=1).indices
-    cols = (blocks[:, :, None] * _BLOCK + torch.arange(_BLOCK, device=sim.device)).flatten(1)
+    cols = _block_columns(blocks)
     values = torch.gather(sim, 1, cols.clamp(max=m - 1)).masked_fill_(cols >= m, -math.inf)
     top, inner = torch.topk(values, 2, dim=1)
     return top, torch.gather(cols, 1, inner)
