@@ -7,11 +7,14 @@ poses) at the given size, lays them out as a place of one's own (reference/), th
   ours      SIFT features (pycolmap's extractor, our files), pairs (all of them up to
             mapping.exhaustive_max_images, else VLAD retrieval), our SIFT matching, and the
             mapping stage (pycolmap verification + incremental mapping)
-  pycolmap  pycolmap.extract_features + match_exhaustive (or nothing else) + incremental_mapping
+  pycolmap  pycolmap.extract_features + match_exhaustive (or match_image_pairs on ours'
+            retrieved pairs) + incremental_mapping, at ours' feature count and mapper options
 
 and prints registered images and the camera centres' error after a similarity alignment
 (pycolmap.estimate_sim3d) as a percentage of the scene's extent (largest distance between
 ground-truth centres). With a folder instead (--images), only the times and registration.
+Each run's row is appended to benchmarks/mapping.csv with the date, the machine and the
+mapping options it ran with.
 
     python benchmarks/mapping.py --num 20 --width 1024 --height 768
     python benchmarks/mapping.py --images ../shared/data/sacre_coeur_hloc/mapping
@@ -19,12 +22,15 @@ ground-truth centres). With a folder instead (--images), only the times and regi
 import numpy as np  # noqa: I001  (before pycolmap: docs/design.md, "Dependencies")
 
 import argparse
+import datetime
 import json
 import os
 import shutil
 import tempfile
 import time
 from pathlib import Path
+
+import pandas as pd
 
 from adaptloc import stages
 from adaptloc.config import load_config
@@ -45,31 +51,51 @@ def centre_error(estimated: dict, truth: dict) -> tuple[float, float]:
     return float(100 * np.median(err) / extent), float(100 * err.max() / extent)
 
 
-def ours(root: Path, work: Path, config: dict) -> tuple[float, Path]:
+def ours(root: Path, work: Path, config: dict) -> tuple[dict, Path]:
+    """Seconds of each of ours' stages (and their sum), and the mapped model's folder."""
     ds = dict(name="bench", type="colmap", root=str(root), target_conditions=["night"], model=None, cameras={})
-    start = time.perf_counter()
-    stages.reference_features(dataset=ds, backbone="sift", options=config["backbones"]["sift"], device="cpu",
-                              threads=THREADS, shard=None, output=work / "sift-mapping.h5")
-    stages.mapping_pairs(dataset=ds, features=work / "sift-mapping.h5", options=config["mapping"], output=work / "pairs.txt")
-    stages.reference_matches(features=work / "sift-mapping.h5", pairs=work / "pairs.txt", backbone="sift", min_similarity=None,
-                             device="cpu", threads=THREADS, shard=None, output=work / "matches.h5")
-    stages.mapping(dataset=ds, features=work / "sift-mapping.h5", matches=work / "matches.h5", pairs=work / "pairs.txt",
-                   options=config["mapping"], threads=THREADS, output=work / "mapped")
-    return time.perf_counter() - start, work / "mapped"
+    features, pairs, matches = work / "sift-mapping.h5", work / "pairs.txt", work / "matches.h5"
+    steps = dict(
+        sift=lambda: stages.reference_features(dataset=ds, backbone="sift", options=config["backbones"]["sift"], device="cpu",
+                                               threads=THREADS, shard=None, output=features),
+        pairs=lambda: stages.mapping_pairs(dataset=ds, features=features, options=config["mapping"], output=pairs),
+        matching=lambda: stages.mapping_matches(features=features, pairs=pairs, options=config["mapping"], device="cpu",
+                                                threads=THREADS, output=matches),
+        mapping=lambda: stages.mapping(dataset=ds, features=features, matches=matches, pairs=pairs, options=config["mapping"],
+                                       threads=THREADS, output=work / "mapped"))
+    seconds = {}
+    for name, step in steps.items():
+        start = time.perf_counter()
+        step()
+        seconds[name] = round(time.perf_counter() - start, 1)
+    return seconds | dict(total=round(sum(seconds.values()), 1)), work / "mapped"
 
 
-def theirs(images: Path, work: Path, config: dict):
+def theirs(images: Path, work: Path, config: dict, pairs: Path):
+    """pycolmap's own extraction, matching and mapping, on what ours uses: as many SIFT
+    features, the same pairs (every pair, or ours' retrieved ones), the same mapper options."""
     import pycolmap
 
     work.mkdir()
     start = time.perf_counter()
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = THREADS
-    extraction.sift.max_num_features = config["backbones"]["sift"]["max_keypoints"]
+    extraction.sift.max_num_features = config["mapping"]["max_keypoints"] or config["backbones"]["sift"]["max_keypoints"]
     pycolmap.extract_features(work / "database.db", images, extraction_options=extraction, device=pycolmap.Device.cpu)
-    pycolmap.match_exhaustive(work / "database.db", device=pycolmap.Device.cpu)
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = THREADS
+    if len(list(images.iterdir())) <= config["mapping"]["exhaustive_max_images"]:
+        pycolmap.match_exhaustive(work / "database.db", matching_options=matching, device=pycolmap.Device.cpu)
+    else:
+        prefix = "reference/"  # ours' names are relative to the place's root
+        (work / "pairs.txt").write_text("".join(" ".join(n.removeprefix(prefix) for n in line.split()) + "\n"
+                                                for line in pairs.read_text().splitlines()))
+        pycolmap.match_image_pairs(work / "database.db", matching_options=matching,
+                                   pairing_options=pycolmap.ImportedPairingOptions(match_list_path=str(work / "pairs.txt")),
+                                   device=pycolmap.Device.cpu)
     options = pycolmap.IncrementalPipelineOptions()
     options.min_model_size, options.num_threads = 3, THREADS
+    options.mapper.ba_global_ignore_redundant_points3D = config["mapping"]["ignore_redundant_points"]
     models = pycolmap.incremental_mapping(work / "database.db", images, work, options)
     seconds = time.perf_counter() - start
     return seconds, max(models.values(), key=lambda r: r.num_reg_images()) if models else None
@@ -77,6 +103,18 @@ def theirs(images: Path, work: Path, config: dict):
 
 def centres(rec) -> dict:
     return {Path(i.name).name: i.projection_center() for i in rec.images.values() if i.has_pose}
+
+
+def log_row(row: dict, options: dict) -> None:
+    from table import machine
+
+    flat = {k: v for k, v in row.items() if not isinstance(v, dict)}
+    flat |= {f"ours_{k}_s": v for k, v in row["ours_stages_s"].items() if k != "total"}
+    flat |= {k: options[k] for k in ("max_keypoints", "ignore_redundant_points", "num_pairs", "exhaustive_max_images")}
+    flat |= dict(date=datetime.date.today().isoformat(), machine=machine())
+    path = Path(__file__).resolve().parent / "mapping.csv"
+    old = pd.read_csv(path) if path.exists() else pd.DataFrame()
+    pd.concat([old, pd.DataFrame([flat])], ignore_index=True).to_csv(path, index=False)
 
 
 def main():
@@ -112,16 +150,17 @@ def main():
         seconds, model = ours(root, tmp / "ours", config)
         rec = pycolmap.Reconstruction(str(model))
         row = dict(images=len(list(images.iterdir())), size=f"{args.width}x{args.height}" if not args.images else "as is",
-                   ours_s=round(seconds, 1), ours_registered=rec.num_reg_images(), ours_points=rec.num_points3D())
+                   ours_s=seconds["total"], ours_stages_s=seconds, ours_registered=rec.num_reg_images(), ours_points=rec.num_points3D())
         if truth:
             row["ours_centre_error_pct_median"], row["ours_centre_error_pct_max"] = map(lambda x: round(x, 3), centre_error(centres(rec), truth))
         if not args.skip_pycolmap:
-            seconds, theirs_rec = theirs(images, tmp / "pycolmap", config)
+            seconds, theirs_rec = theirs(images, tmp / "pycolmap", config, tmp / "ours" / "pairs.txt")
             row |= dict(pycolmap_s=round(seconds, 1), pycolmap_registered=theirs_rec.num_reg_images() if theirs_rec else 0)
             if truth and theirs_rec:
                 row["pycolmap_centre_error_pct_median"], row["pycolmap_centre_error_pct_max"] = map(
                     lambda x: round(x, 3), centre_error(centres(theirs_rec), truth))
         print(json.dumps(row))
+        log_row(row, config["mapping"])
 
 
 if __name__ == "__main__":

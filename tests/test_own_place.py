@@ -157,8 +157,8 @@ def sacre_coeur(tmp_path_factory):
                               output=out / "sift-mapping.h5")
     stages.mapping_pairs(dataset=unposed, features=out / "sift-mapping.h5", options=pipeline_options("mapping"),
                          output=out / "mapping.txt")
-    stages.reference_matches(features=out / "sift-mapping.h5", pairs=out / "mapping.txt", backbone="sift", min_similarity=None,
-                             device="cpu", threads=2, shard=None, output=out / "sift-mapping-matches.h5")
+    stages.mapping_matches(features=out / "sift-mapping.h5", pairs=out / "mapping.txt", options=pipeline_options("mapping"),
+                           device="cpu", threads=2, output=out / "sift-mapping-matches.h5")
     stages.mapping(dataset=unposed, features=out / "sift-mapping.h5", matches=out / "sift-mapping-matches.h5",
                    pairs=out / "mapping.txt", options=pipeline_options("mapping"), threads=2, output=out / "mapped")
     ds = unposed | dict(model=str(out / "mapped"))

@@ -78,3 +78,39 @@ def test_sift_worker_processes_write_what_one_process_writes(tmp_path):
         for name in names:
             for key in ("keypoints", "descriptors", "scores"):
                 assert np.array_equal(one[name][key][()], two[name][key][()]), (name, key)
+
+
+def test_strongest_keypoints_are_the_highest_scores_in_file_order():
+    from adaptloc.matching import strongest_keypoints
+
+    scores = np.array([1.0, 3.0, 2.0, 3.0, 0.5])
+    assert strongest_keypoints(scores, 2).tolist() == [1, 3]
+    assert strongest_keypoints(scores, 3).tolist() == [1, 2, 3]
+    assert strongest_keypoints(np.array([2.0, 2.0, 2.0]), 2).tolist() == [0, 1]  # a tie goes to the first
+    assert strongest_keypoints(scores, 9).tolist() == [0, 1, 2, 3, 4]
+
+
+def test_matching_the_coarsest_sift_features_only(warped_pair, tmp_path):
+    """mapping.max_keypoints: both images keep their k largest-scale features (the finest
+    scales go first, as in COLMAP), matched by the same SIFT rule, indices into the full lists."""
+    import h5py
+
+    from adaptloc.io.h5 import atomic_h5, read_matches, write_features
+    from adaptloc.matching import match_features, strongest_keypoints
+
+    image, warped, _ = warped_pair
+    sift = SiftExtractor(max_keypoints=2000)
+    a, b = sift.extract(image), sift.extract(warped)
+    with atomic_h5(tmp_path / "f.h5", dict(stage="features")) as f:
+        write_features(f, "a.jpg", a)
+        write_features(f, "b.jpg", b)
+    k = 600
+    match_features(tmp_path / "f.h5", [("a.jpg", "b.jpg")], tmp_path / "m.h5", method="sift", max_keypoints=k)
+    with h5py.File(tmp_path / "m.h5") as f:
+        m, _ = read_matches(f, "a.jpg", "b.jpg")
+    keep_a, keep_b = strongest_keypoints(a.scores, k), strongest_keypoints(b.scores, k)
+    assert len(a.keypoints) > k and a.scores[keep_a].min() >= np.sort(a.scores)[-k]  # the largest scales
+    expected, _ = sift_ratio_matches(torch.from_numpy(a.descriptors[keep_a]), torch.from_numpy(b.descriptors[keep_b]))
+    rows = np.flatnonzero(expected.numpy() >= 0)
+    assert len(rows) > 50
+    assert np.array_equal(m, np.stack([keep_a[rows], keep_b[expected.numpy()[rows]]], 1))

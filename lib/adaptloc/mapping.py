@@ -1,6 +1,7 @@
 """Reference poses where a place has no model: pycolmap's incremental mapping on the
 pipeline's own SIFT features and matches (pairs: every pair of a small set, VLAD
-retrieval beyond `exhaustive_max_images`), the largest reconstruction kept.
+retrieval beyond `exhaustive_max_images`; the `mapping.max_keypoints` coarsest features of
+each image matched, `stages.mapping_matches`), the largest reconstruction kept.
 
 The model is in the reconstruction's own scale (no metric scale is known): distances in
 its units are not metres.
@@ -107,7 +108,8 @@ def largest_reconstruction(models: dict, names: list[str]):
 
 def map_images(views: list[View], sources: dict[str, str], image_root: Path, features_path: Path, matches_path: Path,
                pairs: list[tuple[str, str]], output: Path, *, min_num_matches: int, min_inliers: int,
-               init_min_num_inliers: int, init_min_tri_angle: float, seed: int, threads: int) -> Path:
+               init_min_num_inliers: int, init_min_tri_angle: float, ignore_redundant_points: bool, seed: int,
+               threads: int) -> Path:
     """Incremental mapping of `views` (all under `image_root`) into the COLMAP model
     `output/` (image names relative to `image_root`): matches verified by pycolmap's
     two-view geometry, then pycolmap.incremental_mapping; the largest reconstruction is
@@ -144,6 +146,7 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         options.min_num_matches = min_num_matches
         options.mapper.init_min_num_inliers = init_min_num_inliers
         options.mapper.init_min_tri_angle = init_min_tri_angle
+        options.mapper.ba_global_ignore_redundant_points3D = ignore_redundant_points
         options.min_model_size = 3  # COLMAP's 10 would discard a small place's only model
         options.num_threads = threads
         options.random_seed = options.mapper.random_seed = seed

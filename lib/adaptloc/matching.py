@@ -13,6 +13,7 @@ import torch
 from tqdm import tqdm
 
 from . import logger
+from .backbones.base import Features
 from .io.h5 import atomic_h5, open_h5, read_features, write_matches
 from .reductions import row_max, row_top2
 
@@ -160,6 +161,7 @@ def match_features(
     attrs: dict | None = None,
     features_path1: Path | None = None,
     candidates1: dict[str, np.ndarray] | None = None,
+    max_keypoints: int | None = None,
 ) -> Path:
     """Match every pair, name0 read from `features_path` and name1 from `features_path1`
     (default: the same file), into `output` (hloc matches layout). method: mnn (mutual
@@ -167,9 +169,13 @@ def match_features(
 
     candidates1: per name1, the indices of its keypoints that may be matched (e.g. those
     that observe a map point, `localization.map_keypoints`); the others are left out of
-    the matching, and matches0 still index name1's full keypoint list."""
+    the matching, and matches0 still index name1's full keypoint list.
+    max_keypoints: only the `strongest_keypoints` of both images are matched, with the
+    same index convention."""
     if method not in MATCHERS:
         raise ValueError(f"unknown matching method {method!r}; expected one of {MATCHERS}")
+    if max_keypoints is not None and candidates1 is not None:
+        raise ValueError("match_features takes candidates1 or max_keypoints, not both")
     lightglue = _lightglue_for(features_path, features_path1, device) if method == "lightglue" else None
     n_matches = 0
     with open_h5(features_path) as f0, open_h5(features_path1 or features_path) as f1, atomic_h5(
@@ -179,7 +185,13 @@ def match_features(
         get1 = get0 if features_path1 is None else FeatureCache(f1)
         for name0, name1 in tqdm(pairs, desc=f"matching ({method})", unit="pair"):
             feat0, feat1 = get0(name0), get1(name1)
-            keep1 = None if candidates1 is None else _candidates(candidates1, name1, features_path1 or features_path)
+            keep0 = keep1 = None
+            if candidates1 is not None:
+                keep1 = _candidates(candidates1, name1, features_path1 or features_path)
+            elif max_keypoints is not None:
+                keep0, keep1 = strongest_keypoints(feat0.scores, max_keypoints), strongest_keypoints(feat1.scores, max_keypoints)
+            if keep0 is not None:
+                feat0 = Features(feat0.keypoints[keep0], feat0.descriptors[keep0], feat0.scores[keep0], feat0.image_size)
             d0 = torch.from_numpy(feat0.descriptors).to(device)
             d1 = torch.from_numpy(feat1.descriptors if keep1 is None else feat1.descriptors[keep1]).to(device)
             if method == "sift":
@@ -192,10 +204,28 @@ def match_features(
                 m0, s0 = (t.cpu().numpy() for t in mutual_nearest_neighbours(d0, d1, min_similarity))
             if keep1 is not None:  # back to indices into name1's full keypoint list
                 m0 = np.where(m0 >= 0, keep1[np.maximum(m0, 0)], -1)
+            if keep0 is not None:  # and rows for every keypoint of name0, unmatched outside keep0
+                m0, s0 = _scatter_rows(m0, s0, keep0, len(get0(name0).keypoints))
             write_matches(out, name0, name1, m0, s0)
             n_matches += int((m0 > -1).sum())
     logger.info("%d pairs, %.0f matches per pair -> %s", len(pairs), n_matches / max(len(pairs), 1), output)
     return output
+
+
+def strongest_keypoints(scores: np.ndarray, k: int) -> np.ndarray:
+    """Indices (ascending) of the k highest-scoring keypoints; all of them if there are
+    no more than k. Ties are broken by index, so the choice is the same on every run. For
+    SIFT the score is the scale: the k coarsest features (COLMAP too drops the finest
+    scales first when an image has more than its max_num_features, an octave at a time)."""
+    if len(scores) <= k:
+        return np.arange(len(scores))
+    return np.sort(np.argsort(-np.asarray(scores), kind="stable")[:k])
+
+
+def _scatter_rows(m0: np.ndarray, s0: np.ndarray, rows: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    full_m, full_s = np.full(n, -1, dtype=m0.dtype), np.zeros(n, dtype=s0.dtype)
+    full_m[rows], full_s[rows] = m0, s0
+    return full_m, full_s
 
 
 def _candidates(candidates: dict[str, np.ndarray], name: str, path: Path) -> np.ndarray:

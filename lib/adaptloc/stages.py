@@ -123,6 +123,18 @@ def mapping_pairs(*, dataset: dict, features: Path, options: dict, output: Path)
                              num_pairs=options["num_pairs"], num_words=options["num_words"], seed=options["seed"]), output)
 
 
+def mapping_matches(*, features: Path, pairs: Path, options: dict, device: str, threads: int, output: Path) -> Path:
+    """SIFT matches of the pairs to map, between the `mapping.max_keypoints` coarsest
+    features of each image (all of them when null)."""
+    _torch_threads(threads)
+    from .backbones import resolve_device
+    from .matching import match_features
+
+    return match_features(features, read_pairs(pairs), output, method="sift", device=resolve_device(device),
+                          max_keypoints=options["max_keypoints"],
+                          attrs=dict(backbone="sift", pairs=str(pairs), max_keypoints=options["max_keypoints"] or "all"))
+
+
 def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, threads: int, output: Path) -> Path:
     """Reference poses and intrinsics of a place without a model: incremental mapping on
     the SIFT features and matches (a COLMAP folder, the reconstruction's own scale)."""
@@ -133,6 +145,7 @@ def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, option
     return map_images(ds.references, ds.camera_sources, ds.image_root / REFERENCE, features, matches, read_pairs(pairs),
                       output, min_num_matches=options["min_num_matches"], min_inliers=options["min_inliers"],
                       init_min_num_inliers=options["init_min_num_inliers"], init_min_tri_angle=options["init_min_tri_angle"],
+                      ignore_redundant_points=options["ignore_redundant_points"],
                       seed=options["seed"], threads=threads)
 
 

@@ -123,23 +123,21 @@ rule mapping_pairs:
 
 rule mapping_matches:
     input:
-        features="results/{dataset}/features/{backbone}-db.h5",
+        features="results/{dataset}/features/sift-db.h5",
         pairs="results/{dataset}/pairs/mapping.txt",
     output:
-        "results/{dataset}/matches/{backbone}-mapping.h5",
-    wildcard_constraints:
-        backbone="sift",
+        "results/{dataset}/matches/sift-mapping.h5",
     params:
-        min_similarity=config["matching"]["min_similarity"],
+        options=canonical(config["mapping"]),
         device=config["device"],
     log:
-        "results/{dataset}/logs/matches-{backbone}-mapping.log",
+        "results/{dataset}/logs/matches-sift-mapping.log",
     threads: 2
     resources:
         mem_mb=4000,
         runtime=60,
     script:
-        "../scripts/reference_matches.py"
+        "../scripts/mapping_matches.py"
 
 
 rule mapping:

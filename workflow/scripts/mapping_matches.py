@@ -1,0 +1,8 @@
+# Snakemake -> adaptloc.stages.mapping_matches; the rule names the files (workflow/rules/).
+from adaptloc.logs import log_to_file
+from adaptloc.stages import mapping_matches
+
+p, i, o = snakemake.params, snakemake.input, snakemake.output
+with log_to_file(snakemake.log[0]):
+    mapping_matches(features=i.features, pairs=i.pairs, options=p.options, device=p.device, threads=snakemake.threads,
+                    output=o[0])
