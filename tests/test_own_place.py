@@ -104,11 +104,11 @@ def test_images_of_which_no_pair_matches_stop_mapping_with_the_folder(tmp_path):
     stages.reference_features(dataset=ds, backbone="sift", options=pipeline_options("backbones")["sift"], device="cpu",
                               threads=1, shard=None, output=tmp_path / "f.h5")
     stages.mapping_pairs(dataset=ds, features=tmp_path / "f.h5", options=pipeline_options("mapping"), output=tmp_path / "p.txt")
-    stages.reference_matches(features=tmp_path / "f.h5", pairs=tmp_path / "p.txt", backbone="sift", min_similarity=None,
-                             device="cpu", threads=1, shard=None, output=tmp_path / "m.h5")
+    stages.mapping_matches(features=tmp_path / "f.h5", pairs=tmp_path / "p.txt", options=pipeline_options("mapping"),
+                           device="cpu", threads=1, output=tmp_path / "m.h5")
     with pytest.raises(DatasetError, match=r"reference: no pair of its 3 images matches"):
         stages.mapping(dataset=ds, features=tmp_path / "f.h5", matches=tmp_path / "m.h5", pairs=tmp_path / "p.txt",
-                       options=pipeline_options("mapping"), threads=1, output=tmp_path / "mapped")
+                       options=pipeline_options("mapping"), output=tmp_path / "mapped")
     assert not (tmp_path / "mapped").exists() and not (tmp_path / "mapped.tmp").exists()
 
 
@@ -153,14 +153,14 @@ def sacre_coeur(tmp_path_factory):
     out = tmp / "results"
     unposed = dict(name="place", type="colmap", root=str(root), target_conditions=["night"], model=None, cameras={})
     sift, xfeat = pipeline_options("backbones")["sift"], pipeline_options("backbones")["xfeat"]
-    stages.reference_features(dataset=unposed, backbone="sift", options=sift, device="cpu", threads=2, shard=None,
+    stages.reference_features(dataset=unposed, backbone="sift", options=sift, device="cpu", shard=None,
                               output=out / "sift-mapping.h5")
     stages.mapping_pairs(dataset=unposed, features=out / "sift-mapping.h5", options=pipeline_options("mapping"),
                          output=out / "mapping.txt")
     stages.mapping_matches(features=out / "sift-mapping.h5", pairs=out / "mapping.txt", options=pipeline_options("mapping"),
                            device="cpu", threads=2, output=out / "sift-mapping-matches.h5")
     stages.mapping(dataset=unposed, features=out / "sift-mapping.h5", matches=out / "sift-mapping-matches.h5",
-                   pairs=out / "mapping.txt", options=pipeline_options("mapping"), threads=2, output=out / "mapped")
+                   pairs=out / "mapping.txt", options=pipeline_options("mapping"), output=out / "mapped")
     ds = unposed | dict(model=str(out / "mapped"))
     stages.reference_features(dataset=ds, backbone="xfeat", options=xfeat, device="cpu", threads=2, shard=None, output=out / "db.h5")
     stages.reference_pairs(dataset=ds, options=pipeline_options("pairs"), output=out / "db.txt")

@@ -108,12 +108,15 @@ def largest_reconstruction(models: dict, names: list[str]):
 
 def map_images(views: list[View], sources: dict[str, str], image_root: Path, features_path: Path, matches_path: Path,
                pairs: list[tuple[str, str]], output: Path, *, min_num_matches: int, min_inliers: int,
-               init_min_num_inliers: int, init_min_tri_angle: float, ignore_redundant_points: bool, seed: int,
-               threads: int) -> Path:
+               init_min_num_inliers: int, init_min_tri_angle: float, ignore_redundant_points: bool, seed: int) -> Path:
     """Incremental mapping of `views` (all under `image_root`) into the COLMAP model
     `output/` (image names relative to `image_root`): matches verified by pycolmap's
     two-view geometry, then pycolmap.incremental_mapping; the largest reconstruction is
-    written, every image outside it named in the log as unregistered."""
+    written, every image outside it named in the log as unregistered.
+
+    The mapping runs on one thread, as the triangulation (`sfm.triangulate_model`): on two,
+    the same inputs gave different models (Sacré-Cœur: one run in two), and one thread
+    cost little (100 images of 1024 px: 265 s against 186–255 s on two)."""
     import pycolmap
 
     output, image_root = Path(output), Path(image_root)
@@ -148,7 +151,7 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         options.mapper.init_min_tri_angle = init_min_tri_angle
         options.mapper.ba_global_ignore_redundant_points3D = ignore_redundant_points
         options.min_model_size = 3  # COLMAP's 10 would discard a small place's only model
-        options.num_threads = threads
+        options.num_threads = 1
         options.random_seed = options.mapper.random_seed = seed
         (tmp / "sparse").mkdir()
         start = time.perf_counter()

@@ -135,7 +135,7 @@ def mapping_matches(*, features: Path, pairs: Path, options: dict, device: str, 
                           attrs=dict(backbone="sift", pairs=str(pairs), max_keypoints=options["max_keypoints"] or "all"))
 
 
-def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, threads: int, output: Path) -> Path:
+def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, output: Path) -> Path:
     """Reference poses and intrinsics of a place without a model: incremental mapping on
     the SIFT features and matches (a COLMAP folder, the reconstruction's own scale)."""
     from .datasets.colmap import REFERENCE
@@ -146,7 +146,7 @@ def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, option
                       output, min_num_matches=options["min_num_matches"], min_inliers=options["min_inliers"],
                       init_min_num_inliers=options["init_min_num_inliers"], init_min_tri_angle=options["init_min_tri_angle"],
                       ignore_redundant_points=options["ignore_redundant_points"],
-                      seed=options["seed"], threads=threads)
+                      seed=options["seed"])
 
 
 def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) -> Path:

@@ -153,7 +153,7 @@ rule mapping:
         options=canonical(config["mapping"]),
     log:
         "results/{dataset}/logs/mapping.log",
-    threads: 2
+    threads: 1  # deterministic: see map_images
     resources:
         mem_mb=8000,
         runtime=240,
