@@ -61,7 +61,8 @@ def ours(root: Path, work: Path, config: dict) -> tuple[dict, Path]:
         pairs=lambda: stages.mapping_pairs(dataset=ds, features=features, options=config["mapping"], output=pairs),
         matching=lambda: stages.mapping_matches(features=features, pairs=pairs, options=config["mapping"], device="cpu",
                                                 threads=THREADS, output=matches),
-        mapping=lambda: stages.mapping(dataset=ds, features=features, matches=matches, pairs=pairs, options=config["mapping"], output=work / "mapped"))
+        mapping=lambda: stages.mapping(dataset=ds, features=features, matches=matches, pairs=pairs, options=config["mapping"],
+                                       output=work / "mapped"))
     seconds = {}
     for name, step in steps.items():
         start = time.perf_counter()

@@ -153,7 +153,7 @@ def sacre_coeur(tmp_path_factory):
     out = tmp / "results"
     unposed = dict(name="place", type="colmap", root=str(root), target_conditions=["night"], model=None, cameras={})
     sift, xfeat = pipeline_options("backbones")["sift"], pipeline_options("backbones")["xfeat"]
-    stages.reference_features(dataset=unposed, backbone="sift", options=sift, device="cpu", shard=None,
+    stages.reference_features(dataset=unposed, backbone="sift", options=sift, device="cpu", threads=2, shard=None,
                               output=out / "sift-mapping.h5")
     stages.mapping_pairs(dataset=unposed, features=out / "sift-mapping.h5", options=pipeline_options("mapping"),
                          output=out / "mapping.txt")
