@@ -59,8 +59,8 @@ def ours(root: Path, work: Path, config: dict) -> tuple[dict, Path]:
         sift=lambda: stages.reference_features(dataset=ds, backbone="sift", options=config["backbones"]["sift"], device="cpu",
                                                threads=THREADS, shard=None, output=features),
         pairs=lambda: stages.mapping_pairs(dataset=ds, features=features, options=config["mapping"], output=pairs),
-        matching=lambda: stages.mapping_matches(features=features, pairs=pairs, options=config["mapping"], device="cpu",
-                                                threads=THREADS, output=matches),
+        matching=lambda: stages.mapping_matches(features=features, pairs=pairs, max_keypoints=config["mapping"]["max_keypoints"],
+                                                device="cpu", threads=THREADS, output=matches),
         mapping=lambda: stages.mapping(dataset=ds, features=features, matches=matches, pairs=pairs, options=config["mapping"],
                                        output=work / "mapped"))
     seconds = {}

@@ -104,8 +104,9 @@ def test_images_of_which_no_pair_matches_stop_mapping_with_the_folder(tmp_path):
     stages.reference_features(dataset=ds, backbone="sift", options=pipeline_options("backbones")["sift"], device="cpu",
                               threads=1, shard=None, output=tmp_path / "f.h5")
     stages.mapping_pairs(dataset=ds, features=tmp_path / "f.h5", options=pipeline_options("mapping"), output=tmp_path / "p.txt")
-    stages.mapping_matches(features=tmp_path / "f.h5", pairs=tmp_path / "p.txt", options=pipeline_options("mapping"),
-                           device="cpu", threads=1, output=tmp_path / "m.h5")
+    stages.mapping_matches(features=tmp_path / "f.h5", pairs=tmp_path / "p.txt",
+                           max_keypoints=pipeline_options("mapping")["max_keypoints"], device="cpu", threads=1,
+                           output=tmp_path / "m.h5")
     with pytest.raises(DatasetError, match=r"reference: no pair of its 3 images matches"):
         stages.mapping(dataset=ds, features=tmp_path / "f.h5", matches=tmp_path / "m.h5", pairs=tmp_path / "p.txt",
                        options=pipeline_options("mapping"), output=tmp_path / "mapped")
@@ -157,8 +158,9 @@ def sacre_coeur(tmp_path_factory):
                               output=out / "sift-mapping.h5")
     stages.mapping_pairs(dataset=unposed, features=out / "sift-mapping.h5", options=pipeline_options("mapping"),
                          output=out / "mapping.txt")
-    stages.mapping_matches(features=out / "sift-mapping.h5", pairs=out / "mapping.txt", options=pipeline_options("mapping"),
-                           device="cpu", threads=2, output=out / "sift-mapping-matches.h5")
+    stages.mapping_matches(features=out / "sift-mapping.h5", pairs=out / "mapping.txt",
+                           max_keypoints=pipeline_options("mapping")["max_keypoints"], device="cpu", threads=2,
+                           output=out / "sift-mapping-matches.h5")
     stages.mapping(dataset=unposed, features=out / "sift-mapping.h5", matches=out / "sift-mapping-matches.h5",
                    pairs=out / "mapping.txt", options=pipeline_options("mapping"), output=out / "mapped")
     ds = unposed | dict(model=str(out / "mapped"))

@@ -123,16 +123,17 @@ def mapping_pairs(*, dataset: dict, features: Path, options: dict, output: Path)
                              num_pairs=options["num_pairs"], num_words=options["num_words"], seed=options["seed"]), output)
 
 
-def mapping_matches(*, features: Path, pairs: Path, options: dict, device: str, threads: int, output: Path) -> Path:
-    """SIFT matches of the pairs to map, between the `mapping.max_keypoints` coarsest
-    features of each image (all of them when null)."""
+def mapping_matches(*, features: Path, pairs: Path, max_keypoints: int | None, device: str, threads: int,
+                    output: Path) -> Path:
+    """SIFT matches of the pairs to map, between the `max_keypoints` coarsest features of
+    each image (all of them when None)."""
     _torch_threads(threads)
     from .backbones import resolve_device
     from .matching import match_features
 
     return match_features(features, read_pairs(pairs), output, method="sift", device=resolve_device(device),
-                          max_keypoints=options["max_keypoints"],
-                          attrs=dict(backbone="sift", pairs=str(pairs), max_keypoints=options["max_keypoints"] or "all"))
+                          max_keypoints=max_keypoints,
+                          attrs=dict(backbone="sift", pairs=str(pairs), max_keypoints=max_keypoints or "all"))
 
 
 def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, options: dict, output: Path) -> Path:

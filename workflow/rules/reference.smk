@@ -128,7 +128,7 @@ rule mapping_matches:
     output:
         "results/{dataset}/matches/sift-mapping.h5",
     params:
-        options=canonical(config["mapping"]),
+        max_keypoints=config["mapping"]["max_keypoints"],
         device=config["device"],
     log:
         "results/{dataset}/logs/matches-sift-mapping.log",

@@ -4,5 +4,5 @@ from adaptloc.stages import mapping_matches
 
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    mapping_matches(features=i.features, pairs=i.pairs, options=p.options, device=p.device, threads=snakemake.threads,
-                    output=o[0])
+    mapping_matches(features=i.features, pairs=i.pairs, max_keypoints=p.max_keypoints, device=p.device,
+                    threads=snakemake.threads, output=o[0])
