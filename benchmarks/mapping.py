@@ -73,7 +73,7 @@ def ours(root: Path, work: Path, config: dict) -> tuple[dict, Path]:
 
 def theirs(images: Path, work: Path, config: dict, pairs: Path):
     """pycolmap's own extraction, matching and mapping, on what ours uses: the same SIFT
-    budget (max_num_features; COLMAP keeps whole octaves, so it has more features), the
+    budget (max_num_features, which COLMAP does not hold exactly: it keeps more), the
     same pairs (every pair, or ours' retrieved ones), the mapper with ours' options but on
     both cores (ours maps on one, for reproducibility)."""
     import pycolmap
