@@ -185,27 +185,27 @@ def match_features(
         get1 = get0 if features_path1 is None else FeatureCache(f1)
         for name0, name1 in tqdm(pairs, desc=f"matching ({method})", unit="pair"):
             feat0, feat1 = get0(name0), get1(name1)
-            keep0 = keep1 = None
+            n0, keep0, keep1 = len(feat0.keypoints), None, None
             if candidates1 is not None:
                 keep1 = _candidates(candidates1, name1, features_path1 or features_path)
             elif max_keypoints is not None:
                 keep0, keep1 = strongest_keypoints(feat0.scores, max_keypoints), strongest_keypoints(feat1.scores, max_keypoints)
-            if keep0 is not None:
-                feat0 = Features(feat0.keypoints[keep0], feat0.descriptors[keep0], feat0.scores[keep0], feat0.image_size)
+            feat0, feat1 = _subset(feat0, keep0), _subset(feat1, keep1)
             d0 = torch.from_numpy(feat0.descriptors).to(device)
-            d1 = torch.from_numpy(feat1.descriptors if keep1 is None else feat1.descriptors[keep1]).to(device)
+            d1 = torch.from_numpy(feat1.descriptors).to(device)
             if method == "sift":
                 m0, s0 = (t.cpu().numpy() for t in sift_ratio_matches(d0, d1))
             elif method == "lightglue":
                 k0 = torch.from_numpy(feat0.keypoints).to(device)
-                k1 = torch.from_numpy(feat1.keypoints if keep1 is None else feat1.keypoints[keep1]).to(device)
+                k1 = torch.from_numpy(feat1.keypoints).to(device)
                 m0, s0 = (t.cpu().numpy() for t in lightglue_matches(lightglue, k0, d0, feat0.image_size, k1, d1, feat1.image_size))
             else:
                 m0, s0 = (t.cpu().numpy() for t in mutual_nearest_neighbours(d0, d1, min_similarity))
-            if keep1 is not None:  # back to indices into name1's full keypoint list
+            # Back to the full keypoint lists: name1's indices, and a row for every keypoint of name0.
+            if keep1 is not None:
                 m0 = np.where(m0 >= 0, keep1[np.maximum(m0, 0)], -1)
-            if keep0 is not None:  # and rows for every keypoint of name0, unmatched outside keep0
-                m0, s0 = _scatter_rows(m0, s0, keep0, len(get0(name0).keypoints))
+            if keep0 is not None:
+                m0, s0 = _scatter_rows(m0, s0, keep0, n0)
             write_matches(out, name0, name1, m0, s0)
             n_matches += int((m0 > -1).sum())
     logger.info("%d pairs, %.0f matches per pair -> %s", len(pairs), n_matches / max(len(pairs), 1), output)
@@ -221,6 +221,12 @@ def strongest_keypoints(scores: np.ndarray, k: int) -> np.ndarray:
     if len(scores) <= k:
         return np.arange(len(scores))
     return np.sort(np.argsort(-np.asarray(scores), kind="stable")[:k])
+
+
+def _subset(feat: Features, keep: np.ndarray | None) -> Features:
+    if keep is None:
+        return feat
+    return Features(feat.keypoints[keep], feat.descriptors[keep], feat.scores[keep], feat.image_size)
 
 
 def _scatter_rows(m0: np.ndarray, s0: np.ndarray, rows: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

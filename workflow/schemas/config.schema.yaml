@@ -163,7 +163,7 @@ properties:
       num_pairs: {description: retrieved pairs per image beyond exhaustive_max_images, type: integer, minimum: 1, default: 20}
       num_words: {description: k-means words of the SIFT VLAD retrieval, type: integer, minimum: 2, default: 64}
       max_keypoints: {description: "the coarsest SIFT features of each image that are matched for mapping (matching time grows with its square: 100 images of 1024 px map in 9 min on 2 cores at 6144, docs/results.md); null: every one of backbones.sift's", type: [integer, "null"], minimum: 2, default: 6144}
-      ignore_redundant_points: {description: "global bundle adjustment leaves out 3D points that add nothing to an image's coverage (COLMAP's ba_global_ignore_redundant_points3D; measured 1.5x faster, same images registered: docs/results.md)", type: boolean, default: true}
+      ignore_redundant_points: {description: "global bundle adjustment leaves out 3D points that add nothing to an image's coverage (COLMAP's ba_global_ignore_redundant_points3D; measured 1.5x faster, as many images registered: docs/results.md)", type: boolean, default: true}
       min_inliers: {description: "two-view inliers a pair needs to count as matching (COLMAP 15)", type: integer, minimum: 5, default: 15}
       min_num_matches: {description: "verified matches a pair needs to join the reconstruction (COLMAP 15)", type: integer, minimum: 5, default: 15}
       init_min_num_inliers: {description: "two-view inliers of the initial pair (COLMAP 100; relaxed by COLMAP when none qualifies)", type: integer, minimum: 10, default: 100}
