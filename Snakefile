@@ -3,6 +3,8 @@
 # where the logic lives.
 from snakemake.utils import min_version, validate
 
+import adaptloc.reproducibility
+
 min_version("9.0")
 
 
@@ -10,6 +12,11 @@ configfile: "config.yaml"
 
 
 validate(config, "workflow/schemas/config.schema.yaml")
+
+# Every job computes the same bits on every x86-64 machine: the CPU libraries' vector-unit
+# cap and one thread by default, in the environment each job inherits
+# (adaptloc.reproducibility; the stages set their own thread counts).
+adaptloc.reproducibility.apply(config["cpu_isa"])
 
 
 report: "workflow/report/workflow.rst"
@@ -57,3 +64,12 @@ rule all:
     default_target: True
     input:
         report_targets(DEMO_DATASETS),
+
+
+# The development benchmark (config.yaml's `dev`) on which the pipeline's choices are made:
+# its report, every method at the training seeds and the online streams.
+rule dev:
+    input:
+        report_targets(["dev"]),
+        "results/dev/seeds_comparisons.csv",
+        "results/dev/online.csv",

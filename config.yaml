@@ -13,6 +13,16 @@ datasets:
     target_conditions: [night]
     split: {n_train: 20, n_val: 16, seed: 0}
     synthetic: {preset: default, seed: 0}
+  dev:
+    # The development benchmark (`snakemake dev`): the same generator at another scene and a
+    # darker night (lamps at half the demo's strength: a quarter of day's correct matches
+    # instead of two fifths, benchmarks/calibration.md). The pipeline's free choices are made
+    # on it and on the validation images, never on the demo's test queries (docs/results.md).
+    type: synthetic
+    root: datasets/dev
+    target_conditions: [night]
+    split: {n_train: 20, n_val: 16, seed: 0}
+    synthetic: {preset: default, seed: 1, night_lamp_strength: 2.0}
   aachen:
     # Aachen Day-Night v1.1, placed by the user (README: "Running on Aachen").
     type: aachen

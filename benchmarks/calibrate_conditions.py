@@ -13,6 +13,11 @@ is not occluded there. Writes benchmarks/calibration.md and prints it.
 --sweep re-renders (in memory, same poses and noise seeds) a subset of the night queries
 with other values of one option: the one-off calibration of the night model's defaults.
 """
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np  # noqa: I001  (before pycolmap: docs/design.md, "Dependencies")
 
 import argparse

@@ -29,10 +29,14 @@ import platform
 import time
 from pathlib import Path
 
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np
 import torch
 
-from adaptloc.config import load_config
 from adaptloc.methods import training_options
 from stages import peak_mb, rates
 

@@ -9,12 +9,16 @@ ground-truth poses so that pose errors do not mix in) for each value of
 
     python benchmarks/label_noise.py --results results/demo --root datasets/demo --neighbourhood 0 1 2
 """
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np  # noqa: I001  (before pycolmap: pycolmap must not load its own libraries first)
 
 import argparse
 from pathlib import Path
 
-from adaptloc.config import load_config
 from adaptloc.correspondences import build_correspondences, project
 from adaptloc.datasets import load_dataset
 from adaptloc.registration import read_registrations

@@ -19,6 +19,11 @@ mapping options it ran with.
     python benchmarks/mapping.py --num 20 --width 1024 --height 768
     python benchmarks/mapping.py --images ../shared/data/sacre_coeur_hloc/mapping
 """
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np  # noqa: I001  (before pycolmap: docs/design.md, "Dependencies")
 
 import argparse
@@ -33,7 +38,6 @@ from pathlib import Path
 import pandas as pd
 
 from adaptloc import stages
-from adaptloc.config import load_config
 
 THREADS = 2
 

@@ -7,6 +7,11 @@ stream localizes its queries; the ground truth is read only to count right and w
 
     python benchmarks/online_acceptance.py --results results/demo --dataset demo
 """
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np  # noqa: I001  (before pycolmap: pycolmap must not load its own libraries first)
 
 import argparse
@@ -15,7 +20,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from adaptloc.config import load_config
 from adaptloc.datasets import load_dataset
 from adaptloc.io.pairs import read_pairs
 from adaptloc.localization import run_localization

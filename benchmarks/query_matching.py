@@ -18,6 +18,11 @@ are for the end.
 Rows accumulate in benchmarks/query_matching_{dataset}_{split}.{csv,md} (a row measured
 again replaces the old one).
 """
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np  # noqa: I001  (before pycolmap: docs/design.md, "Dependencies")
 
 import argparse
@@ -30,7 +35,7 @@ import pandas as pd
 import torch
 
 from adaptloc import stages
-from adaptloc.config import CONFIG, load_config
+from adaptloc.config import CONFIG
 from adaptloc.sweeps import normalize_methods, sweep_methods
 
 HERE = Path(__file__).resolve().parent
@@ -76,9 +81,11 @@ def measure(config: dict, name: str, method: str, split: str, matcher: str, rest
                     thresholds=config["evaluation"]["thresholds"], recall=tmp / f"{tag}.csv", errors=tmp / f"{tag}-errors.csv")
     recall = pd.read_csv(tmp / f"{tag}.csv")
     night = recall[recall.condition != "day"].sort_values("threshold_m")
+    day = recall[recall.condition == "day"].sort_values("threshold_m")  # the test split's day queries (none in val)
     return dict(method=method, split=split, matcher=matcher, map_keypoints_only=restrict, num_pairs=num_pairs,
                 matching_s=round(seconds, 1), **{k: round(v, 1) for k, v in localization_counts(tmp / f"{tag}-log.h5").items()},
-                **{f"night_{r.threshold_m:g}m": r.recall for r in night.itertuples()})
+                **{f"night_{r.threshold_m:g}m": r.recall for r in night.itertuples()},
+                **{f"day_{r.threshold_m:g}m": r.recall for r in day.itertuples()})
 
 
 def main():
@@ -110,7 +117,7 @@ def main():
     table.to_csv(out.with_suffix(".csv"), index=False)
     out.write_text(f"# Query matching variants ({args.split} queries of {args.dataset})\n\n"
                    "Written by `benchmarks/query_matching.py`; means per query, times in seconds for all the split's "
-                   "queries (2 cores); recall in % (night).\n\n" + table.to_markdown(index=False) + "\n")
+                   "queries (2 cores); recall in % (night; day where the split has day queries).\n\n" + table.to_markdown(index=False) + "\n")
     print(table.to_string(index=False))
 
 

@@ -4,8 +4,10 @@ Compares every file of A with the file of the same path in B: byte for byte; HDF
 also dataset by dataset and attribute by attribute, so that a file whose data are equal
 but whose provenance attributes differ (a new attribute, a renamed path) is told apart from
 one whose data changed. model.pt files are compared tensor by tensor. Wall-clock timings
-(the localization log's `seconds`, the training log's `wall_time_s`) are not data; logs,
-Snakemake's own files and figures (PNG metadata) are skipped.
+(the localization log's `seconds`, the training log's `wall_time_s`) and the manifests'
+file timestamps (`mtime_ns`: a dataset generated or copied again) are not data; logs,
+Snakemake's own files and figures (PNG metadata) are skipped. A dataset folder compares
+too (its images byte for byte).
 
     python benchmarks/same_outputs.py results/demo /elsewhere/results/demo
 """
@@ -18,7 +20,8 @@ import numpy as np
 
 SKIP_SUFFIXES = (".log", ".png")
 SKIP_PARTS = ("logs", ".snakemake")
-TIMINGS = ("seconds", "wall_time_s")
+SKIP_NAMES = (".snakemake_timestamp",)
+TIMINGS = ("seconds", "wall_time_s", "mtime_ns")
 
 
 def h5_items(path: Path) -> tuple[dict, dict]:
@@ -77,7 +80,8 @@ def main():
     ap.add_argument("b", type=Path)
     args = ap.parse_args()
     files = sorted(p.relative_to(args.a) for p in args.a.rglob("*") if p.is_file()
-                   and p.suffix not in SKIP_SUFFIXES and not set(p.relative_to(args.a).parts) & set(SKIP_PARTS))
+                   and p.suffix not in SKIP_SUFFIXES and p.name not in SKIP_NAMES
+                   and not set(p.relative_to(args.a).parts) & set(SKIP_PARTS))
     identical, provenance, different, missing = [], [], [], []
     for rel in files:
         a, b = args.a / rel, args.b / rel
@@ -94,7 +98,7 @@ def main():
             why = ", ".join(tensors) or (f"same weights; metadata differs in {meta}" if meta else "same weights and metadata")
             (different if tensors else provenance).append(f"{rel}: {why}")
         elif a.suffix == ".csv" and compare_csv_without_timings(a, b):
-            provenance.append(f"{rel}: the same but for wall-clock timings")
+            provenance.append(f"{rel}: the same but for wall-clock timings or file timestamps")
         else:
             different.append(str(rel))
     print(f"{len(files)} files: {len(identical)} byte-identical, {len(provenance)} equal data with other provenance, "

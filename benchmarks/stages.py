@@ -12,6 +12,11 @@ same process on the same inputs. ratio = stage time / floor (goal: within 2×).
     python benchmarks/stages.py                  # every case
     python benchmarks/stages.py --cases xfeat matching
 """
+from adaptloc.config import load_config  # noqa: I001
+from adaptloc.reproducibility import run_under
+
+run_under(load_config()["cpu_isa"])  # the pipeline's CPU controls (restarts the process), before numpy and torch load
+
 import numpy as np  # noqa: I001  (before pycolmap: docs/design.md, "Dependencies")
 
 import argparse
@@ -25,7 +30,6 @@ from pathlib import Path
 
 import torch
 
-from adaptloc.config import load_config
 from adaptloc.methods import training_options
 
 HERE = Path(__file__).resolve().parent

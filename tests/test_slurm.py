@@ -71,13 +71,11 @@ def cluster(tmp_path_factory):
 
 def slurm_profile(path: Path, cpus: int, mem_mb: int) -> Path:
     """profiles/slurm fitted to the test node, with fast status polling and two shards per
-    sharded stage: no job asks for
-    more CPUs than the node has or more memory than its share (setup.sh lets two jobs
-    share a core), squeue answers status queries (there is no accounting database for
+    sharded stage: no job asks for more memory than its share (setup.sh lets two jobs
+    share a core; a job's CPUs are its rule's threads, at most 2), squeue answers status queries (there is no accounting database for
     sacct), and no account is guessed."""
     profile = yaml.safe_load((PROJECT / "profiles" / "slurm" / "config.yaml").read_text())
     share = mem_mb // (2 * cpus)
-    profile["set-threads"] = {rule: min(t, cpus) for rule, t in profile["set-threads"].items()}
     for resources in [profile["default-resources"], *profile["set-resources"].values()]:
         resources["mem_mb"] = min(resources["mem_mb"], share)
     profile |= {
@@ -130,6 +128,9 @@ def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
     assert steps and submitted + len(local) == int(steps[-1].split()[2]), log[-3000:]
     assert {"manifest", "gather_reference_features", "gather_localize", "evaluate"} <= set(local), local
     assert "rule generate_tiny:" not in log  # the local run's dataset
+    # The threads Snakemake gave each rule's jobs (its `threads:`; the profile sets none).
+    threads = dict(re.findall(r"^rule (\w+):\n(?:    .*\n)*?    threads: (\d+)$", log, flags=re.M))
+    threads = {rule: int(t) for rule, t in threads.items()}
     # Finished jobs stay in squeue for MinJobAge; sbatch's comment is rule_<rule>[_wildcards_...].
     jobs = run(["squeue", "-h", "--states=all", "-o", "%k|%C|%m|%T"]).stdout.splitlines()
     seen = set()
@@ -139,7 +140,7 @@ def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
         if rule not in profile["set-resources"]:
             continue  # a rule with its own resources
         assert job_state == "COMPLETED", job
-        assert int(job_cpus) == profile["set-threads"][rule], job
+        assert int(job_cpus) == threads[rule], job  # the rule's own threads: the local run's numbers
         assert job_mem == f"{profile['set-resources'][rule]['mem_mb']}M", job
         seen.add(rule)
     assert {"reference_features_shard", "reference_matches_shard", "sfm", "registration", "correspondences", "adapt",

@@ -25,12 +25,15 @@ def write_config(path: Path, config: dict) -> Path:
     return path
 
 
-def snakemake(workdir: Path, config: Path, *args: str, dry_run: bool = True, timeout: int = 900) -> subprocess.CompletedProcess:
+def snakemake(workdir: Path, config: Path, *args: str, dry_run: bool = True, timeout: int = 900, cores: int = 2,
+              env: dict | None = None, cpus: set[int] | None = None) -> subprocess.CompletedProcess:
     """`snakemake` on the project's Snakefile with only `config` (the project's
-    config.yaml is replaced, not merged)."""
+    config.yaml is replaced, not merged), with `env` added to the environment and, given
+    `cpus`, on those CPUs only (as a machine with fewer cores)."""
     cmd = [str(SNAKEMAKE), "--snakefile", str(PROJECT / "Snakefile"), "--directory", str(workdir),
-           "--configfile", str(config), "--replace-workflow-config", "--cores", "2", *args]
+           "--configfile", str(config), "--replace-workflow-config", "--cores", str(cores), *args]
     if dry_run:
         cmd.append("-n")
-    env = dict(os.environ, OMP_NUM_THREADS="2")
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+    env = dict(os.environ, OMP_NUM_THREADS="2", **(env or {}))
+    preexec = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, preexec_fn=preexec)

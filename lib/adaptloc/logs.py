@@ -6,6 +6,7 @@ import logging
 from pathlib import Path
 
 from . import logger
+from .reproducibility import log_state
 
 
 @contextlib.contextmanager
@@ -20,6 +21,7 @@ def log_to_file(path: Path | str | None):
     handler.setFormatter(logging.Formatter("[%(asctime)s %(levelname)s] %(message)s", "%Y/%m/%d %H:%M:%S"))
     logger.addHandler(handler)
     try:
+        log_state()
         yield
     except Exception:
         logger.exception("failed")

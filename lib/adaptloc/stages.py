@@ -23,14 +23,8 @@ from . import logger
 from .datasets import Dataset, load_dataset
 from .io.pairs import read_pairs, write_pairs
 from .shards import chunk, shard_attrs
+from .reproducibility import fix_threads
 from .splits import evaluation_queries, read_split
-
-
-def _torch_threads(threads: int) -> None:
-    """The rule's thread count for torch (one for training: bitwise reproducible)."""
-    import torch
-
-    torch.set_num_threads(threads)
 
 
 def _names_in(split_path: Path, splits: list[str], condition: str | None = None) -> list[str]:
@@ -75,7 +69,7 @@ def manifest(*, dataset: dict, part: str, mode: str, output: Path) -> Path:
 def reference_features(*, dataset: dict, backbone: str, options: dict, device: str, threads: int, shard: str | None,
                        output: Path) -> Path:
     """Features of every reference image (learned backbone or SIFT)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import build_extractor
     from .features import extract_features
 
@@ -96,7 +90,7 @@ def reference_pairs(*, dataset: dict, options: dict, output: Path) -> Path:
 def reference_matches(*, features: Path, pairs: Path, backbone: str, min_similarity: float, device: str, threads: int,
                       shard: str | None, output: Path) -> Path:
     """Matches of the reference pairs: SIFT's ratio test for SIFT, mutual nearest neighbours otherwise."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import resolve_device
     from .matching import match_features
 
@@ -127,7 +121,7 @@ def mapping_matches(*, features: Path, pairs: Path, max_keypoints: int | None, d
                     output: Path) -> Path:
     """SIFT matches of the pairs to map, between the `max_keypoints` coarsest features of
     each image (all of them when None)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import resolve_device
     from .matching import match_features
 
@@ -162,7 +156,7 @@ def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) ->
 def query_features(*, dataset: dict, split: Path, backbone: str, options: dict, device: str, threads: int, shard: str | None,
                    output: Path) -> Path:
     """The starting network's features of every query (train, val and test)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import build_extractor
     from .features import extract_features
 
@@ -198,7 +192,7 @@ def query_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: P
     """Matches (`matcher`: mnn or lightglue) of the queries in the roles `splits` to their
     top `num_pairs` retrieved reference images; with `map_keypoints_only`, to the reference
     keypoints that observe a point of the map `model` only."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import resolve_device
     from .localization import map_keypoints
     from .matching import match_features
@@ -227,7 +221,7 @@ def registration_features(*, dataset: dict, split: Path, options: dict, threads:
 def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int, threads: int, shard: str | None,
                          output: Path) -> Path:
     """SIFT matches of the few-shot images to their retrieved reference images."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .io.h5 import list_groups, open_h5
     from .matching import match_features
     from .pairs import top_pairs
@@ -296,7 +290,7 @@ def gather_matches(*, parts: list[Path], output: Path) -> Path:
 def loss_statistics(*, dataset: dict, backbone: str, backbone_options: dict, options: dict, device: str,
                     correspondences: Path, features: Path, split: Path | None, threads: int, output: Path) -> Path:
     """Every loss's mean, std and gradient norm under the starting network (CSV)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .adaptation import measure_statistics
 
     return measure_statistics(dataset=dataset, backbone=backbone, backbone_options=backbone_options, options=options,
@@ -307,7 +301,7 @@ def adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict,
           features: Path, statistics: Path | None, split: Path | None, threads: int, model: Path, log: Path) -> Path:
     """Train the last layer with one method's losses for one target condition (model.pt,
     training_log.csv)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .adaptation import train_method
     from .methods import MethodSpec
 
@@ -320,7 +314,7 @@ def adapted_query_features(*, dataset: dict, split: Path, splits: list[str], bac
                            models: list[Path], method: str, threads: int, shard: str | None, output: Path) -> Path:
     """Features of the queries in the roles `splits`, each condition's with the model
     adapted for it (`models`: one per target condition, in config order)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .features import extract_adapted
 
     mine = chunk([(c, n) for c, names in evaluation_queries(read_split(split), splits).items() for n in names], shard)
@@ -418,16 +412,20 @@ def sweep_table(*, inputs: list[Path], columns: list[dict], sweep: str, table: P
 # Report ---------------------------------------------------------------------------------------
 
 def report_recall(*, recall: Path, comparisons: Path, table: Path, bars: Path) -> Path:
-    """The recall table as Markdown, followed by the paired comparisons, and as bars."""
+    """The recall table as Markdown, followed by the paired comparisons (and, where this
+    machine's numbers may differ from another's, why: adaptloc.reproducibility), and as bars."""
     import pandas as pd
 
     from .comparison import comparison_markdown
     from .io.files import atomic_write
     from .report import recall_bars, recall_markdown
+    from .reproducibility import caveat
 
     df = pd.read_csv(recall)
+    note = caveat()
     with atomic_write(table) as tmp:
-        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons)))
+        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons))
+                       + (f"\nNote: {note}.\n" if note else ""))
     recall_bars(df, bars)
     return Path(table)
 
@@ -480,7 +478,7 @@ def online_features(*, dataset: dict, split: Path, stream: dict, batch: str, bac
                     models: list[Path], threads: int, output: Path) -> Path:
     """Features of one batch's queries, each condition's with the stream's current network
     (`models`, one per target condition; none: the starting network is the pretrained one)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import build_extractor
     from .features import extract_adapted, extract_features
 
@@ -497,7 +495,7 @@ def online_features(*, dataset: dict, split: Path, stream: dict, batch: str, bac
 def online_matches(*, queries: Path, db: Path, pairs: Path, split: Path, dataset: dict, stream: dict, batch: str,
                    num_pairs: int, min_similarity: float, matcher: str, device: str, threads: int, output: Path) -> Path:
     """Matches of one batch's queries to their top `num_pairs` retrieved reference images."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .backbones import resolve_device
     from .matching import match_features
     from .pairs import top_pairs
@@ -554,7 +552,7 @@ def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method
                  previous: Path | None, rounds: list[Path], fewshot: Path | None, features: Path, threads: int, model: Path,
                  log: Path) -> Path:
     """One update of the stream after a round (adaptloc.adaptation.train_round)."""
-    _torch_threads(threads)
+    fix_threads(threads)
     from .adaptation import train_round
     from .methods import MethodSpec
 

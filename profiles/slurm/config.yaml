@@ -40,38 +40,11 @@ default-resources:
   mem_mb: 4000
   runtime: 60   # minutes (sbatch -t)
 
-# CPUs per job (sbatch --cpus-per-task); the scripts use this many threads.
-set-threads:
-  generate_demo: 4
-  reference_features: 8
-  reference_matches: 8
-  sfm: 1                       # one thread: bit-identical models on every run (triangulate_model)
-  vocabulary: 8
-  pretrained_query_features: 8
-  retrieval_pairs: 4
-  registration_features: 4
-  registration_matches: 4
-  registration: 2
-  correspondences: 2
-  loss_statistics: 1            # one thread: bitwise reproducible training (adaptation.smk)
-  adapt: 1
-  registration_learned_matches: 4
-  adapted_query_features: 8
-  adapted_validation_features: 8
-  query_matches: 8
-  validation_matches: 4
-  localize: 2
-  localize_validation: 2
-  # the shards of a stage (config shards > 1)
-  reference_features_shard: 8
-  pretrained_query_features_shard: 8
-  adapted_query_features_shard: 8
-  reference_matches_shard: 8
-  registration_matches_shard: 4
-  query_matches_shard: 8
-  localize_shard: 2
-  # The manifests, the split, reference_pairs, the gathers, scoring, tables and reports are
-  # the Snakefile's localrules: they run in the snakemake process on the login node.
+# CPUs per job (sbatch --cpus-per-task): each rule's own `threads:` (1 or 2). No
+# set-threads here on purpose: a stage's numbers depend on its thread count (a reduction
+# over 8 threads rounds otherwise than over 2), so a batch job computes what a laptop does;
+# the cluster's width comes from the shards above (docs/design.md, "The same bits on every
+# machine").
 
 # Memory (MB) and wall time (minutes) per rule.
 # A GPU: set `device: auto` (the default) or `cuda` in config.yaml and uncomment a rule's

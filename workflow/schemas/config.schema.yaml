@@ -8,6 +8,17 @@ properties:
     type: string
     enum: [auto, cpu, cuda]
     default: auto
+  cpu_isa:
+    description: >-
+      the vector unit the CPU libraries compute with (torch's kernels, oneDNN, MKL, numpy,
+      OpenBLAS, OpenCV), set by each library's own control in every job's environment
+      (adaptloc.reproducibility): avx2 = the same bits on every x86-64 CPU with AVX2, whatever
+      its own (AVX-512 code rounds otherwise and moved the demo's recall by 3.5 points);
+      native = each library's best for this CPU, its own numbers. Not a rule parameter:
+      changing it reruns nothing
+    type: string
+    enum: [avx2, native]
+    default: avx2
   shards:
     description: >-
       jobs each of feature extraction, matching (reference, registration, query) and
