@@ -36,7 +36,7 @@ demo: setup
 	@echo "$(DEMO_REPORT)/recall.md:"
 	@cat $(DEMO_REPORT)/recall.md
 	@echo
-	@$(BIN)/python benchmarks/readme_table.py check $(DEMO_REPORT)/recall.md || true
+	@$(BIN)/python benchmarks/run_tables.py check README.md || true
 	@echo
 	@echo "Figures (recall, training curves, matches): $(DEMO_REPORT)/"
 	@echo "All in one HTML page: $(BIN)/snakemake --report report.html"
