@@ -32,8 +32,9 @@ training:
   batch_size: 4
 sweeps: {seeds: [0], ablation: {}, shots: [4], shots_method: ours}
 # Two rounds over the 3 night test queries; the 320×240 images give few inliers. The
-# zero-shot stream (estimated labels, pseudo-validation) and the oracle (few-shot start,
-# ground-truth labels) between them take every path of the online stages.
+# zero-shot stream (estimated labels, pseudo-validation), the oracle (few-shot start,
+# ground-truth labels) and the control (no query accepted) between them take every path of
+# the online stages.
 online:
   rounds: 2
   steps: 4
@@ -44,3 +45,4 @@ online:
   streams:
     online-zero: {start: pretrained}
     online-oracle: {start: ours, labels: ground_truth}
+    online-steps: {start: ours, accept: none}

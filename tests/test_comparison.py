@@ -49,13 +49,26 @@ def test_seeds_are_paired_by_query_and_resampled_together():
     b = np.zeros((20, 3), bool)
     a[:4] = True
     r = paired(a, b)
-    assert (r.gained, r.lost) == (12, 0)  # query-seed pairs
+    assert (r.gained, r.lost) == (4, 0)  # queries, the sign test's units (not 12 query-seed pairs)
     assert r.difference == pytest.approx(20.0)
-    assert r.p_value == pytest.approx(sign_test(4, 0))  # 4 queries, not 12 pairs
+    assert r.p_value == pytest.approx(sign_test(4, 0))
     # One seed gained, another lost on the same query cancels in that query's mean.
     a2, b2 = np.array([[True, False]]), np.array([[False, True]])
     r2 = paired(a2, b2)
-    assert (r2.gained, r2.lost, r2.difference, r2.p_value) == (1, 1, 0.0, 1.0)
+    assert (r2.gained, r2.lost, r2.difference, r2.p_value) == (0, 0, 0.0, 1.0)
+
+
+def test_the_interval_resamples_the_seeds_too():
+    """Every query gains in seed 0 and none in seeds 1, 2: resampling queries alone gives a
+    point interval at +33 (each query's mean is 1/3); resampling the seeds as well shows
+    that the gain hangs on which networks were trained (0 to +100)."""
+    a = np.zeros((50, 3), bool)
+    a[:, 0] = True
+    r = paired(a, np.zeros((50, 3), bool))
+    assert r.difference == pytest.approx(100 / 3)
+    assert r.ci_low == pytest.approx(0.0) and r.ci_high == pytest.approx(100.0)
+    one = paired(a[:, :1], np.zeros((50, 1), bool))  # one seed: queries only, as before
+    assert (one.ci_low, one.ci_high) == (100.0, 100.0)
 
 
 def test_shapes_must_agree():
@@ -76,7 +89,7 @@ def test_compare_pairs_each_seed_with_an_untrained_baseline():
     table = compare({"ours": seeds, "pretrained": [base]}, [("ours", "pretrained")], [(0.25, 2.0), (5.0, 10.0)])
     assert len(table) == 2 and set(table.n_seeds) == {2}
     row = table.iloc[0]
-    assert (row.gained, row.lost) == (3, 0)
+    assert (row.gained, row.lost) == (2, 0)  # queries q1 (both seeds) and q2 (one seed)
     assert row.difference == pytest.approx(100 * 3 / 8)
 
 

@@ -185,20 +185,35 @@ def test_online_streams_score_on_arrival_and_rerun_from_the_round_an_option_chan
     work, cfg = run
     r = snakemake(work, cfg, "results/tiny/online.csv", dry_run=False)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    online = pd.read_csv(work / "results" / "tiny" / "online.csv")
-    assert {"online-zero", "online-zero after", "online-oracle", "online-oracle after", "pretrained", "ours"} == set(online.method)
+    results = work / "results" / "tiny"
+    online = pd.read_csv(results / "online.csv")
+    streams = ("online-zero", "online-oracle", "online-steps")
+    assert {*streams, *(f"{s} after" for s in streams), "pretrained", "ours"} == set(online.method)
     arrival = online[online.scored == "on arrival"]
     assert set(arrival.condition) == {"night"} and (arrival.n_queries == 3).all()
     assert set(online[online.scored == "after the stream"].condition) == {"day", "night"}
-    for stream in ("online-zero", "online-oracle"):
-        rounds = pd.read_csv(work / "results" / "tiny" / "online" / stream / "rounds.csv")
+    for stream in streams:
+        rounds = pd.read_csv(results / "online" / stream / "rounds.csv")
         assert list(rounds["round"]) == [1, 2] and list(rounds.queries) == [2, 1]
         assert (rounds.accepted <= rounds.localized).all()
-        poses = (work / "results" / "tiny" / "online" / stream / "poses.txt").read_text().split("\n")
+        # A round that accepted nothing trained nothing; the control trains every round on the few-shot images.
+        trained = rounds.update == "trained"
+        assert (trained | (rounds.accepted == 0)).all() if stream != "online-steps" else trained.all(), rounds
+        poses = (results / "online" / stream / "poses.txt").read_text().split("\n")
         assert len([line for line in poses if line]) <= 3
-    acceptance = pd.read_csv(work / "results" / "tiny" / "online" / "online-zero" / "round1" / "night" / "acceptance.csv")
+    assert (pd.read_csv(results / "online" / "online-steps" / "rounds.csv").accepted == 0).all()
+    # Round 1 localizes with the start method's network: its poses are the start's, query for query.
+    for stream, start in (("online-zero", "pretrained"), ("online-oracle", "ours"), ("online-steps", "ours")):
+        first = (results / "online" / stream / "round1" / "poses.txt").read_text().splitlines()
+        own = {line.split()[0]: line for line in (results / start / "poses.txt").read_text().splitlines()}
+        assert first and all(own[line.split()[0]] == line for line in first), stream
+    acceptance = pd.read_csv(results / "online" / "online-zero" / "round1" / "night" / "acceptance.csv")
     assert set(acceptance.role.dropna()) <= {"train", "val"}
-    assert "Paired differences" in (work / "results" / "tiny" / "report" / "online.md").read_text()
+    assert "Paired differences" in (results / "report" / "online.md").read_text()
+    # Each stream against its start (the ladder's rungs need a control and an estimated stream of one start).
+    compared = set(map(tuple, pd.read_csv(results / "online_comparisons.csv")[["method", "baseline"]].values))
+    starts = {"online-zero": "pretrained", "online-oracle": "ours", "online-steps": "ours"}
+    assert compared == {(s, b) for s, b in starts.items()} | {(f"{s} after", b) for s, b in starts.items()}
 
     config = yaml.safe_load(cfg.read_text())
     config["online"]["steps"] = 5
@@ -206,7 +221,7 @@ def test_online_streams_score_on_arrival_and_rerun_from_the_round_an_option_chan
     r = snakemake(work, changed, "results/tiny/online.csv")
     assert r.returncode == 0, r.stderr
     out = r.stdout + r.stderr
-    assert out.count("rule online_adapt:") == 4  # both rounds of both streams
+    assert out.count("rule online_adapt:") == 6  # both rounds of the three streams
     assert "batch=round1" not in out and "round=1, condition=night" in out  # round 1's queries are not localized again
     assert "rule adapt:" not in out and "rule query_matches:" not in out  # nothing upstream
 

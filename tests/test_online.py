@@ -9,7 +9,7 @@ from adaptloc.correspondences import project
 from adaptloc.geometry import Pose, qvec_to_rotmat
 from adaptloc.localization import MapIndex
 from adaptloc.online import (StreamError, accept, check_order_names, pseudo_role, resolve_streams, round_names,
-                             rounds_of, stream_order, stream_queries)
+                             rounds_of, split_halves, stream_order, stream_queries)
 from adaptloc.sweeps import normalize_methods, sweep_methods
 
 CAMERA = Camera("SIMPLE_PINHOLE", 640, 480, (500.0, 320.0, 240.0))
@@ -80,10 +80,10 @@ def test_a_pose_the_matches_support_throughout_is_accepted():
     pose, uv, index, rng = scene()
     keypoints = uv + rng.normal(0, 0.5, uv.shape)
     matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
-    ok, reason, (ia, ib, dt, dr) = accept(CAMERA, pose, keypoints, matches, index, min_inliers=15, num_inliers=400,
-                                          agreement=(0.25, 2.0), ransac_max_error=12.0, seed=0)
+    ok, reason, (ia, ib, dt, dr, ft, fr) = accept(CAMERA, pose, keypoints, matches, index, min_inliers=15, half_min_inliers=8,
+                                                  num_inliers=400, agreement=(0.25, 2.0), ransac_max_error=12.0, seed=0)
     assert ok and reason == ""
-    assert ia > 150 and ib > 150 and dt < 0.25 and dr < 2.0
+    assert ia > 150 and ib > 150 and dt < 0.25 and dr < 2.0 and ft < 0.25 and fr < 2.0
 
 
 def test_a_small_coincidental_consensus_is_rejected_by_the_halves():
@@ -93,18 +93,47 @@ def test_a_small_coincidental_consensus_is_rejected_by_the_halves():
     keypoints = uv.copy()
     keypoints[20:] = np.c_[rng.uniform(0, 640, 380), rng.uniform(0, 480, 380)]
     matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
-    ok, reason, _ = accept(CAMERA, pose, keypoints, matches, index, min_inliers=15, num_inliers=20,
-                           agreement=(0.25, 2.0), ransac_max_error=4.0, seed=0)
-    assert not ok and ("disagree" in reason or "no pose" in reason)
+    ok, reason, _ = accept(CAMERA, pose, keypoints, matches, index, min_inliers=15, half_min_inliers=8,
+                           num_inliers=20, agreement=(0.25, 2.0), ransac_max_error=4.0, seed=0)
+    assert not ok and ("disagree" in reason or "no pose" in reason or "inliers <" in reason), reason
+
+
+def test_the_halves_share_no_query_keypoint():
+    """A keypoint matched to three reference images has three correspondences: all of them
+    go to one half, so the halves are not two views of the same measurements."""
+    kp_idx = np.repeat(np.arange(50), 3)
+    a, b = split_halves(kp_idx, seed=0)
+    assert len(a) + len(b) == len(kp_idx) and not set(kp_idx[a]) & set(kp_idx[b])
+    assert abs(len(set(kp_idx[a])) - len(set(kp_idx[b]))) <= 1
+
+
+def test_a_pose_the_halves_do_not_find_again_is_rejected():
+    """The halves agree with each other but the pose given for acceptance is 1 m away:
+    the accepted pose must agree with both halves."""
+    pose, uv, index, rng = scene()
+    matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
+    moved = Pose(pose.R, pose.t + np.array([1.0, 0.0, 0.0]))
+    ok, reason, numbers = accept(CAMERA, moved, uv + rng.normal(0, 0.5, uv.shape), matches, index, min_inliers=15,
+                                 half_min_inliers=8, num_inliers=400, agreement=(0.25, 2.0), ransac_max_error=12.0, seed=0)
+    assert not ok and "disagrees with a half" in reason and numbers[2] < 0.25 and numbers[4] > 0.9
+
+
+def test_each_half_needs_its_own_inliers():
+    pose, uv, index, rng = scene()
+    matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
+    ok, reason, (ia, ib, *_) = accept(CAMERA, pose, uv + rng.normal(0, 0.5, uv.shape), matches, index, min_inliers=15,
+                                      half_min_inliers=1000, num_inliers=400, agreement=(0.25, 2.0), ransac_max_error=12.0,
+                                      seed=0)
+    assert not ok and reason == f"a half has {min(ia, ib)} inliers < 1000"
 
 
 def test_too_few_inliers_or_no_pose_is_rejected_before_the_halves():
     pose, uv, index, _ = scene()
-    ok, reason, _ = accept(CAMERA, pose, uv, {}, index, min_inliers=15, num_inliers=14, agreement=(0.25, 2.0),
-                           ransac_max_error=12.0, seed=0)
+    ok, reason, _ = accept(CAMERA, pose, uv, {}, index, min_inliers=15, half_min_inliers=8, num_inliers=14,
+                           agreement=(0.25, 2.0), ransac_max_error=12.0, seed=0)
     assert not ok and reason == "14 inliers < 15"
-    ok, reason, _ = accept(CAMERA, None, uv, {}, index, min_inliers=15, num_inliers=0, agreement=(0.25, 2.0),
-                           ransac_max_error=12.0, seed=0)
+    ok, reason, _ = accept(CAMERA, None, uv, {}, index, min_inliers=15, half_min_inliers=8, num_inliers=0,
+                           agreement=(0.25, 2.0), ransac_max_error=12.0, seed=0)
     assert not ok and reason == "not localized"
 
 

@@ -99,31 +99,45 @@ def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method
 
 
 def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str, seed: int,
-                steps: int, previous: Path | None, rounds: list[Path], fewshot: Path | None, features: Path, model: Path,
-                log: Path) -> Path:
+                steps: int, accept: str, previous: Path | None, rounds: list[Path], fewshot: Path | None,
+                fewshot_shots: tuple[int, int] | None, split: Path | None, statistics: Path | None, features: Path,
+                model: Path, log: Path) -> Path:
     """One online update (adaptloc.online): train on from the `previous` checkpoint (None:
     the starting network) on every accepted image of `rounds` (their pseudo-label
-    correspondences) and the `fewshot` correspondences, with `method`'s losses and options
-    at `seed` for `steps` steps. The loss weights are the previous checkpoint's (a few-shot
-    method's λ, fixed for the stream); a stream that starts untrained measures them once,
-    at its first update, under the starting network. Without training or validation
-    pairs the previous network is kept and re-saved, saying why."""
+    correspondences; the last is this round's) and the `fewshot` correspondences (those of
+    the start method's own shots, `fewshot_shots` = (shots, seed), where it trained on
+    fewer), for `steps` steps at `seed`, with `method`'s losses and options; the checkpoint
+    is the step of most correct validation matches (step 0: the previous network).
+
+    The weights are `method`'s: numbers as given; 'auto' from its loss `statistics` (a
+    stream from a few-shot method), or, for a stream with no labelled image, measured once
+    at its first update under the starting network and carried by its checkpoints. A round
+    that added no labelled image trains nothing (the control stream, `accept: none`,
+    always trains: on the few-shot images alone); nor does an update without training or
+    validation images. Then the previous network is re-saved, saying why."""
+    from .methods import needs_statistics
     from .training import load_trainable, save_trainable, trainable_state
 
     ds = load_dataset(**dataset)
     net = build_backbone(backbone, backbone_options, device)
     meta = load_trainable(net, previous) if previous else {}
+    this_round = read_correspondences(rounds[-1]) if rounds else []
     pairs = [p for path in rounds for p in read_correspondences(path)]
     if fewshot:
-        pairs += read_correspondences(fewshot)
-    training = dict(method.training, seed=seed, steps=steps)
+        own = read_correspondences(fewshot)
+        pairs += few_shot_pairs(own, split, *fewshot_shots) if fewshot_shots else own
+    training = dict(method.training, seed=seed, steps=steps, select_by="matches")
     train_targets = {p.target for p in pairs if p.split == "train"}
     val_targets = {p.target for p in pairs if p.split == "val"}
     provenance = dict(method=method.name, previous=str(previous) if previous else None, rounds=[str(r) for r in rounds],
                       fewshot=str(fewshot) if fewshot else None, train_images=len(train_targets),
-                      val_images=len(val_targets), backbone_options=dict(backbone_options))
-    if not train_targets or not val_targets:
+                      val_images=len(val_targets), backbone_options=dict(backbone_options), accept=accept)
+    why = None
+    if accept != "none" and not {p.target for p in this_round}:
+        why = "this round added no labelled image"
+    elif not train_targets or not val_targets:
         why = "no accepted image to train on yet" if not train_targets else "no validation image yet"
+    if why:
         logger.warning("online update: %s; the previous network is kept", why)
         save_trainable(model, net.name, trainable_state(net), dict(provenance, trained=False, reason=why, step=0,
                                                                     weights=meta.get("weights")))
@@ -134,11 +148,16 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     val_pairs = load_pairs([p for p in pairs if p.split == "val"], features, cache, net.device)
     logger.info("online update: %d training pairs of %d images, %d validation pairs of %d images",
                 len(train_pairs), len(train_targets), len(val_pairs), len(val_targets))
-    lambdas = meta.get("weights")
-    if not lambdas:
+    if not needs_statistics(method.weights):
+        lambdas = resolve_weights(method.weights, None, training["weighting"])
+    elif statistics:
+        lambdas = resolve_weights(method.weights, read_statistics(statistics), training["weighting"])
+    elif "rounds" in meta and meta.get("weights"):  # an earlier update of this stream measured them
+        lambdas = meta["weights"]
+    else:
         stats = loss_statistics(net, train_pairs, cache, LossOptions.from_options(
             {k: v for k, v in training.items() if k in LOSS_OPTION_KEYS}, backbone_options["max_keypoints"]))
         lambdas = resolve_weights(method.weights, stats, training["weighting"])
-    logger.info("loss weights: %s", ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
+    logger.info("%s's loss weights: %s", method.name, ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
     opts = TrainingOptions.from_options(training, backbone_options["max_keypoints"])
     return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, dict(provenance, trained=True))

@@ -5,13 +5,16 @@ float rounding move (docs/results.md), so every comparison is made query by quer
 threshold a query is *gained* (right with the method, wrong with the baseline) or *lost*
 (the reverse). Reported per threshold:
 
-- gained, lost: counts of discordant (query, seed) pairs;
+- gained, lost: the queries whose correctness, averaged over the training seeds, is
+  higher (lower) with the method: the units of the sign test (with one seed, the
+  discordant queries);
 - difference: recall(method) − recall(baseline) in points, over every (query, seed) pair;
-- ci_low, ci_high: a paired bootstrap 95 % interval of that difference, resampling
-  queries with replacement (a query keeps all its seeds: seeds of one query are not
-  independent draws);
-- p_value: an exact two-sided sign test on the queries whose mean correctness over the
-  seeds differs (with one seed, McNemar's exact test on the discordant pairs).
+- ci_low, ci_high: a paired bootstrap 95 % interval of that difference that resamples
+  both sources of chance: the queries with replacement (a query keeps its seeds: seeds of
+  one query are not independent draws) and, with several seeds, the training seeds with
+  replacement (so the interval is not conditional on the networks trained);
+- p_value: an exact two-sided sign test on the gained against the lost queries (with one
+  seed, McNemar's exact test).
 
 A difference whose interval holds 0 is not told apart from no difference.
 """
@@ -60,14 +63,29 @@ def paired(correct: np.ndarray, correct_baseline: np.ndarray, samples: int = BOO
         raise ValueError(f"paired arrays differ in shape: {a.shape} vs {b.shape}")
     if not a.size:
         return Paired(*[float("nan")] * 5, 0, 0, float("nan"))
-    per_query = a.mean(1) - b.mean(1)  # each query's difference, averaged over its seeds
-    rng = np.random.default_rng(seed)
-    draws = rng.integers(0, len(per_query), size=(samples, len(per_query)))
-    boot = 100.0 * per_query[draws].mean(1)
+    diff = a.astype(float) - b.astype(float)  # (queries, seeds)
+    per_query = diff.mean(1)  # each query's difference, averaged over its seeds
+    boot = 100.0 * _two_level_bootstrap(diff, samples, seed)
     low, high = np.percentile(boot, [2.5, 97.5])
+    gained, lost = int((per_query > 0).sum()), int((per_query < 0).sum())
     return Paired(recall=100.0 * a.mean(), recall_baseline=100.0 * b.mean(), difference=100.0 * per_query.mean(),
-                  ci_low=float(low), ci_high=float(high), gained=int((a & ~b).sum()), lost=int((~a & b).sum()),
-                  p_value=sign_test(int((per_query > 0).sum()), int((per_query < 0).sum())))
+                  ci_low=float(low), ci_high=float(high), gained=gained, lost=lost, p_value=sign_test(gained, lost))
+
+
+def _two_level_bootstrap(diff: np.ndarray, samples: int, seed: int) -> np.ndarray:
+    """Mean differences of `samples` resamples of a (queries, seeds) array: queries drawn
+    with replacement and, independently, seeds drawn with replacement (one seed: queries
+    only). Each resample's mean is Σ_q Σ_s c_s D[q_i, s] over the drawn queries, with c_s
+    the drawn seed counts: computed from per-query sums weighted by the seed draws."""
+    n_queries, n_seeds = diff.shape
+    rng = np.random.default_rng(seed)
+    queries = rng.integers(0, n_queries, size=(samples, n_queries))
+    if n_seeds == 1:
+        return diff[:, 0][queries].mean(1)
+    seeds = rng.integers(0, n_seeds, size=(samples, n_seeds))
+    weights = np.stack([np.bincount(s, minlength=n_seeds) for s in seeds]) / n_seeds  # (samples, seeds)
+    per_query = diff @ weights.T  # (queries, samples): each query's mean over the drawn seeds
+    return np.take_along_axis(per_query.T, queries, axis=1).mean(1)
 
 
 def correctness(errors: pd.DataFrame, threshold_m: float, threshold_deg: float) -> pd.Series:
@@ -144,7 +162,8 @@ def comparison_markdown(table: pd.DataFrame) -> str:
         return "No paired comparison (no condition has ground truth).\n"
     thresholds = list(dict.fromkeys(zip(table.threshold_m, table.threshold_deg)))
     n_seeds = int(table.n_seeds.max())
-    seeds = f" over {n_seeds} training seeds (gained/lost count query-seed pairs)" if n_seeds > 1 else ""
+    seeds = (f" over {n_seeds} training seeds (the interval resamples queries and seeds; a query is gained or lost by "
+             "its mean over the seeds)") if n_seeds > 1 else ""
     lines = [f"Paired differences in recall (points) over the same queries{seeds}: difference [paired bootstrap 95 % "
              "interval] (queries gained, lost; exact sign test). An interval that holds 0 is no difference.", "",
              "| method | baseline | condition (n) | " + " | ".join(f"{m:g} m, {d:g}°" for m, d in thresholds) + " |",

@@ -7,21 +7,29 @@ a network that never trained on it. A localized query becomes a pseudo-labelled 
 image if it passes the acceptance rule, which reads no ground truth:
 
 1. at least `min_inliers` PnP inliers (the registration's threshold), and
-2. split-half agreement: the query's 2D–3D correspondences are split at random into two
-   halves and each half is solved on its own; both must give a pose and the two poses
-   must agree within `agreement` (m, °). The halves are independent estimates, not the
-   pose being verified: a pose carried by a small coincidental consensus (the usual
+2. split-half agreement: the query's keypoints are split at random into two halves, each
+   keypoint with all its 2D–3D correspondences (so the halves share no keypoint), and
+   each half is solved on its own; each must give a pose with at least
+   `half_min_inliers` inliers, the two must agree within `agreement` (m, °), and the
+   accepted pose (from all correspondences) must agree with both. The halves are
+   independent estimates: a pose carried by a small coincidental consensus (the usual
    failure at night) is not found again by both halves, while a pose that the matches
    support throughout is. It needs no second feature type, so it serves the stream that
    starts with no labelled image and no SIFT model as well as the few-shot one.
+
+A stream's `accept` says which queries it accepts: `rule` (the rule above), `none` (the
+control: no query, so each update trains on the replayed few-shot images alone, with the
+same steps, which tells what the pseudo-labels add from what the extra steps do) or `all`
+(every query with its true pose: the transductive ceiling, never a method).
 
 Its correspondences come from reprojecting the map with its estimated pose (or, for the
 oracle, its ground-truth pose), with the few-shot images' occlusion and view tests
 (adaptloc.correspondences). After each round the network trains on from its previous
 state on every image accepted so far (replay), plus the few-shot images when the stream
-starts from a few-shot method. The checkpoint is chosen by correct validation matches
-with the previous network as step 0 (adaptloc.training), so an update that makes the
-matching metric worse is not kept. Validation images are the few-shot ones, or, for a
+starts from a few-shot method (those of its own shots); a round that accepts nothing
+trains nothing (the control stream excepted). The checkpoint is chosen by correct
+validation matches with the previous network as step 0 (adaptloc.training), whatever the
+method's own `select_by`, so an update that makes the matching metric worse is not kept. Validation images are the few-shot ones, or, for a
 stream with no labelled image, a seeded `pseudo_validation` share of the accepted images
 that is never trained on (a label-free checkpoint rule: pseudo-labels judge the update).
 """
@@ -40,7 +48,8 @@ from .localization import MapIndex, correspondences_2d3d
 from .splits import name_rank
 
 ACCEPT_COLUMNS = ["name", "condition", "round", "localized", "num_inliers", "half_inliers_a", "half_inliers_b",
-                  "half_dt_m", "half_dr_deg", "accepted", "role", "reason", "error_m", "error_deg"]
+                  "half_dt_m", "half_dr_deg", "full_dt_m", "full_dr_deg", "accepted", "role", "reason", "error_m", "error_deg"]
+ACCEPT_MODES = ("rule", "none", "all")
 
 
 class StreamError(ValueError):
@@ -57,6 +66,11 @@ class Stream:
     method: str  # the trained method whose losses and options each update uses
     seed: int  # training seed of every update
     labels: str  # estimated | ground_truth (the oracle)
+    accept: str = "rule"  # rule | none (the control) | all (the transductive ceiling)
+
+    @property
+    def needs_ground_truth(self) -> bool:
+        return self.labels == "ground_truth"
 
     @property
     def validation(self) -> str:
@@ -88,7 +102,7 @@ def stream_queries(split: pd.DataFrame, condition: str, rounds: int, seed: int, 
     unknown = sorted(set(mine) - set(tests))
     missing = sorted(set(tests) - set(mine))
     if unknown or missing or len(mine) != len(set(mine)):
-        raise StreamError(f"online.order lists images that are not {condition} test queries of the split "
+        raise StreamError(f"the online.order file lists images that are not {condition} test queries of the split "
                           f"({', '.join(unknown[:5]) or 'none'}), leaves out test queries ({', '.join(missing[:5]) or 'none'})"
                           f" or repeats names; list each {condition} test query of splits.csv once")
     return rounds_of(mine, rounds)
@@ -98,7 +112,8 @@ def read_order(path: str | None) -> list[str] | None:
     if path is None:
         return None
     if not Path(path).is_file():
-        raise StreamError(f"online.order: {path} does not exist; give a file with one query name per line, or null")
+        raise StreamError(f"online.order: {path} does not exist; give a file with one query name per line, or leave the "
+                          "dataset out of online.order (the seeded order)")
     return [line.strip() for line in Path(path).read_text().splitlines() if line.strip() and not line.startswith("#")]
 
 
@@ -123,13 +138,22 @@ def round_names(split: pd.DataFrame, conditions: list[str], rounds: int, seed: i
 
 # Acceptance ----------------------------------------------------------------------------------
 
+def split_halves(kp_idx: np.ndarray, seed: int) -> list[np.ndarray]:
+    """Indices of the 2D–3D correspondences in two halves that share no query keypoint: the
+    distinct keypoints are split at random, each with all of its correspondences."""
+    keypoints = np.unique(kp_idx)
+    rng = np.random.default_rng(seed)
+    first = set(rng.permutation(keypoints)[: (len(keypoints) + 1) // 2].tolist())
+    in_first = np.array([k in first for k in kp_idx.tolist()], bool)
+    return [np.flatnonzero(in_first), np.flatnonzero(~in_first)]
+
+
 def split_half_poses(camera, keypoints: np.ndarray, kp_idx: np.ndarray, pids: np.ndarray, index: MapIndex,
                      ransac_max_error: float, seed: int):
-    """Two poses, each from one random half of the 2D–3D correspondences."""
+    """Two poses, each from one half of the 2D–3D correspondences (`split_halves`)."""
     from .localization import PoseEstimate, estimate_pose_from
 
-    rng = np.random.default_rng(seed)
-    halves = np.array_split(rng.permutation(len(kp_idx)), 2)
+    halves = split_halves(kp_idx, seed)
     out = []
     for h in halves:
         if len(h) < 4:
@@ -150,6 +174,8 @@ class Acceptance:
     half_inliers_b: int
     half_dt_m: float
     half_dr_deg: float
+    full_dt_m: float  # the accepted pose against the farther of the two halves
+    full_dr_deg: float
     accepted: bool
     role: str  # train | val (pseudo-validation) | '' (not accepted)
     reason: str
@@ -158,21 +184,28 @@ class Acceptance:
 
 
 def accept(camera, pose: Pose | None, keypoints: np.ndarray, matches: dict[str, np.ndarray], index: MapIndex, *,
-           min_inliers: int, num_inliers: int, agreement: tuple[float, float], ransac_max_error: float,
-           seed: int) -> tuple[bool, str, tuple[int, int, float, float]]:
-    """The acceptance rule for one localized query: (accepted, reason, half-pose numbers)."""
+           min_inliers: int, half_min_inliers: int, num_inliers: int, agreement: tuple[float, float],
+           ransac_max_error: float, seed: int) -> tuple[bool, str, tuple[int, int, float, float, float, float]]:
+    """The acceptance rule for one localized query: (accepted, reason, the halves' inliers,
+    their disagreement and the accepted pose's disagreement with the farther half)."""
+    nan = math.nan
     if pose is None:
-        return False, "not localized", (0, 0, math.nan, math.nan)
+        return False, "not localized", (0, 0, nan, nan, nan, nan)
     if num_inliers < min_inliers:
-        return False, f"{num_inliers} inliers < {min_inliers}", (0, 0, math.nan, math.nan)
+        return False, f"{num_inliers} inliers < {min_inliers}", (0, 0, nan, nan, nan, nan)
     kp_idx, pids = correspondences_2d3d(matches, index)
     a, b = split_half_poses(camera, keypoints, kp_idx, pids, index, ransac_max_error, seed)
     if a.pose is None or b.pose is None:
-        return False, "a half of the correspondences gives no pose", (a.num_inliers, b.num_inliers, math.nan, math.nan)
+        return False, "a half of the correspondences gives no pose", (a.num_inliers, b.num_inliers, nan, nan, nan, nan)
     dt, dr = pose_errors(a.pose, b.pose)
-    numbers = (a.num_inliers, b.num_inliers, float(dt), float(dr))
+    (ta, ra), (tb, rb) = pose_errors(pose, a.pose), pose_errors(pose, b.pose)
+    numbers = (a.num_inliers, b.num_inliers, float(dt), float(dr), float(max(ta, tb)), float(max(ra, rb)))
+    if min(a.num_inliers, b.num_inliers) < half_min_inliers:
+        return False, f"a half has {min(a.num_inliers, b.num_inliers)} inliers < {half_min_inliers}", numbers
     if dt > agreement[0] or dr > agreement[1]:
         return False, f"half poses disagree by {dt:.2f} m, {dr:.2f}°", numbers
+    if numbers[4] > agreement[0] or numbers[5] > agreement[1]:
+        return False, f"the pose disagrees with a half by {numbers[4]:.2f} m, {numbers[5]:.2f}°", numbers
     return True, "", numbers
 
 
@@ -185,9 +218,13 @@ def pseudo_role(name: str, fraction: float, seed: int) -> str:
 
 
 def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: dict[str, list[str]], features: Path,
-                 matches: Path, poses: Path, log: Path, model: Path, *, min_inliers: int, agreement: tuple[float, float],
-                 ransac_max_error: float, pseudo_validation: float, seed: int) -> list[Acceptance]:
-    """The acceptance rule applied to one round's queries of `condition`."""
+                 matches: Path, poses: Path, log: Path, model: Path, *, min_inliers: int, half_min_inliers: int,
+                 agreement: tuple[float, float], ransac_max_error: float, pseudo_validation: float, seed: int,
+                 mode: str = "rule") -> list[Acceptance]:
+    """The acceptance rule applied to one round's queries of `condition` (`mode`: the
+    stream's `accept`; the rule's numbers are logged whatever it is)."""
+    if mode not in ACCEPT_MODES:
+        raise StreamError(f"accept must be one of {ACCEPT_MODES}, got {mode!r}")
     import pycolmap
     from tqdm import tqdm
 
@@ -205,11 +242,16 @@ def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: 
             localized = bool(fl[name]["localized"][()])
             num_inliers = int(fl[name]["num_inliers"][()])
             matches_by_ref = {r: read_matches(fm, name, r)[0] for r in pairs.get(name, [])}
-            ok, reason, (ia, ib, dt, dr) = accept(
+            ok, reason, numbers = accept(
                 view.camera, pose if localized else None, read_features(ff, name).keypoints, matches_by_ref, index,
-                min_inliers=min_inliers, num_inliers=num_inliers, agreement=agreement, ransac_max_error=ransac_max_error,
+                min_inliers=min_inliers, half_min_inliers=half_min_inliers, num_inliers=num_inliers, agreement=agreement,
+                ransac_max_error=ransac_max_error,
                 seed=int(name_rank(name, "halves", seed)[:7], 16))  # < 2^31: pycolmap's RANSAC seed is an int
-            a = Acceptance(name, condition, round_, localized, num_inliers, ia, ib, dt, dr, ok,
+            if mode == "none":
+                ok, reason = False, "control stream: no query is accepted"
+            elif mode == "all":
+                ok, reason = True, "ceiling stream: every query is accepted"
+            a = Acceptance(name, condition, round_, localized, num_inliers, *numbers, ok,
                            pseudo_role(name, pseudo_validation, seed) if ok else "", reason)
             if truth_known and pose is not None and view.pose is not None:
                 a.error_m, a.error_deg = map(float, pose_errors(pose, view.pose))
@@ -274,7 +316,7 @@ def label_targets(dataset, rows: list[Acceptance], poses: Path, labels: str) -> 
 # The round table -----------------------------------------------------------------------------
 
 ROUND_COLUMNS = ["stream", "condition", "round", "queries", "localized", "accepted", "accepted_right", "accepted_wrong",
-                 "kept_step", "val_matches", "val_cosine", "train_images"]
+                 "update", "kept_step", "val_matches", "val_cosine", "train_images"]
 
 
 def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame, training_log: Path,
@@ -287,8 +329,9 @@ def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame
     right = int(((known.error_m <= RIGHT[0]) & (known.error_deg <= RIGHT[1])).sum())
     row = dict(stream=stream, condition=condition, round=round_, queries=len(acceptance), localized=int(acceptance.localized.sum()),
                accepted=len(acc), accepted_right=right if len(known) else math.nan,
-               accepted_wrong=len(known) - right if len(known) else math.nan, kept_step=math.nan, val_matches=math.nan,
-               val_cosine=math.nan, train_images=math.nan)
+               accepted_wrong=len(known) - right if len(known) else math.nan,
+               update="trained" if model_meta.get("trained", True) else f"none: {model_meta.get('reason', 'network kept')}",
+               kept_step=math.nan, val_matches=math.nan, val_cosine=math.nan, train_images=math.nan)
     row["kept_step"] = model_meta.get("step", math.nan) if model_meta.get("trained", True) else math.nan
     row["train_images"] = model_meta.get("train_images", math.nan)
     if Path(training_log).stat().st_size:
@@ -301,10 +344,13 @@ def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame
     return row
 
 
-def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int) -> dict[str, Stream]:
+def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, ground_truth: bool = True,
+                    dataset: str = "") -> dict[str, Stream]:
     """Every stream of `online.streams` at every seed of `online.seeds`: '{name}' at the
     backbone's own training seed, '{name}-seed{s}' at the others, starting from the
-    start method's run at the same seed (a seeds-sweep method, '{start}-seed{s}')."""
+    start method's run at the same seed (a seeds-sweep method, '{start}-seed{s}').
+    Without `ground_truth` (a dataset whose target queries have no true poses) the streams
+    that read it (the oracle, the ceiling) are left out, with one log line."""
     out = {}
     for name, c in (online.get("streams") or {}).items():
         for key in ("start", "method"):
@@ -313,26 +359,44 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int) -> d
                                   f"(methods: {', '.join(methods)})")
         if not methods[c["method"]]["losses"]:
             raise StreamError(f"online.streams.{name}.method: {c['method']!r} trains nothing; name a method with losses")
+        accept_mode = c.get("accept", "rule")
+        if accept_mode == "all" and c["labels"] != "ground_truth":
+            raise StreamError(f"online.streams.{name}: accept: all takes every query, right or wrong, so it needs "
+                              "labels: ground_truth (the transductive ceiling)")
+        if c["labels"] == "ground_truth" and not ground_truth:
+            logger.info("online stream %s left out for %s: it trains on true poses, and %s has no ground truth for its "
+                        "target queries", name, dataset, dataset)
+            continue
         trained = bool(methods[c["start"]]["losses"])
+        if accept_mode == "none" and not trained:
+            raise StreamError(f"online.streams.{name}: accept: none (the control) replays the few-shot images of its start, "
+                              f"but {c['start']!r} is untrained; start it from a trained method")
         for s in online["seeds"]:
             start = c["start"] if not trained or s == base_seed else f"{c['start']}-seed{s}"
             if start not in methods:
                 raise StreamError(f"online stream {name} at seed {s} starts from {start!r}, which is not trained; "
                                   f"add {s} to sweeps.seeds")
             stream = name if s == base_seed else f"{name}-seed{s}"
-            out[stream] = Stream(stream, start, trained, c["method"], s, c["labels"])
+            out[stream] = Stream(stream, start, trained, c["method"], s, c["labels"], accept_mode)
     return out
 
 
-def check_stream_order(online: dict, conditions: list[str], split_path: Path) -> None:
-    """A given stream order against the split, where the split is written already (else
-    the first round's job checks it): names it does not hold stop the run before any job."""
-    order = read_order(online.get("order"))
+def order_file(online: dict, dataset: str) -> str | None:
+    """The dataset's stream order file (`online.order` maps datasets to files), or None."""
+    return (online.get("order") or {}).get(dataset)
+
+
+def check_stream_order(online: dict, dataset: str, conditions: list[str], split_path: Path) -> None:
+    """The dataset's given stream order against its split, where the split is written
+    already (else the first round's job checks it): names it does not hold stop the run
+    before any job."""
+    path = order_file(online, dataset)
+    order = read_order(path)
     if order is None or not Path(split_path).is_file():
         return
     from .splits import read_split
 
     split = read_split(split_path)
-    check_order_names(order, set(split.name), online["order"])
+    check_order_names(order, set(split.name), path)
     for c in conditions:
         stream_queries(split, c, online["rounds"], online["order_seed"], order)

@@ -492,18 +492,24 @@ def online_features(*, dataset: dict, split: Path, stream: dict, batch: str, bac
                             output, attrs=attrs)
 
 
-def online_matches(*, queries: Path, db: Path, pairs: Path, split: Path, dataset: dict, stream: dict, batch: str,
-                   num_pairs: int, min_similarity: float, matcher: str, device: str, threads: int, output: Path) -> Path:
-    """Matches of one batch's queries to their top `num_pairs` retrieved reference images."""
+def online_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: Path, dataset: dict, stream: dict, batch: str,
+                   num_pairs: int, min_similarity: float, map_keypoints_only: bool, matcher: str, device: str, threads: int,
+                   output: Path) -> Path:
+    """Matches of one batch's queries to their top `num_pairs` retrieved reference images,
+    as the query chain matches them (`query_matches`: with `map_keypoints_only`, to the
+    reference keypoints that observe a point of the map `model` only)."""
     fix_threads(threads)
     from .backbones import resolve_device
+    from .localization import map_keypoints
     from .matching import match_features
     from .pairs import top_pairs
 
     names = {n for v in _batch_names(dataset, split, stream, batch).values() for n in v}
     return match_features(queries, top_pairs(read_pairs(pairs), names, num_pairs), output, method=matcher,
                           min_similarity=min_similarity, device=resolve_device(device), features_path1=db,
-                          attrs=dict(method=stream["name"], batch=batch, pairs=str(pairs), num_pairs=num_pairs))
+                          candidates1=map_keypoints(model) if map_keypoints_only else None,
+                          attrs=dict(method=stream["name"], batch=batch, pairs=str(pairs), num_pairs=num_pairs,
+                                     map_keypoints_only=map_keypoints_only))
 
 
 def online_localize(*, dataset: dict, split: Path, stream: dict, batch: str, features: Path, matches: Path, pairs: Path,
@@ -533,8 +539,8 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
     ds = load_dataset(**dataset)
     names = _batch_names(dataset, split, stream, f"round{round}")[condition]
     rows = accept_round(ds, names, condition, round, pairs_by_query(read_pairs(pairs), num_pairs), features, matches, poses,
-                        localization, model, min_inliers=stream["min_inliers"], agreement=tuple(stream["agreement"]),
-                        ransac_max_error=ransac_max_error,
+                        localization, model, min_inliers=stream["min_inliers"], half_min_inliers=stream["half_min_inliers"],
+                        agreement=tuple(stream["agreement"]), ransac_max_error=ransac_max_error, mode=stream["accept"],
                         # Streams from a few-shot method validate on its validation images: every accepted image trains.
                         pseudo_validation=stream["pseudo_validation"] if stream["validation"] == "pseudo" else 0.0,
                         seed=stream["order_seed"])
@@ -549,8 +555,8 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
 
 
 def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict, stream: dict, device: str,
-                 previous: Path | None, rounds: list[Path], fewshot: Path | None, features: Path, threads: int, model: Path,
-                 log: Path) -> Path:
+                 previous: Path | None, rounds: list[Path], fewshot: Path | None, fewshot_shots: list[int] | None,
+                 split: Path | None, statistics: Path | None, features: Path, threads: int, model: Path, log: Path) -> Path:
     """One update of the stream after a round (adaptloc.adaptation.train_round)."""
     fix_threads(threads)
     from .adaptation import train_round
@@ -558,7 +564,9 @@ def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method
 
     return train_round(dataset=dataset, backbone=backbone, backbone_options=backbone_options,
                        method=MethodSpec.from_param(method), device=device, seed=stream["seed"], steps=stream["steps"],
-                       previous=previous, rounds=rounds, fewshot=fewshot, features=features, model=model, log=log)
+                       accept=stream["accept"], previous=previous, rounds=rounds, fewshot=fewshot,
+                       fewshot_shots=tuple(fewshot_shots) if fewshot_shots else None, split=split, statistics=statistics,
+                       features=features, model=model, log=log)
 
 
 def online_poses(*, parts: list[Path], output: Path) -> Path:

@@ -5,7 +5,8 @@ from pathlib import Path
 from adaptloc import methods as method_options
 from adaptloc.config import canonical
 from adaptloc.datasets.manifest import fingerprint
-from adaptloc.online import check_stream_order, resolve_streams
+from adaptloc.datasets.ground_truth import ground_truth_expected
+from adaptloc.online import check_stream_order, order_file, resolve_streams
 from adaptloc.io.colmap import has_model
 from adaptloc.shards import shard_names
 from adaptloc.comparison import default_pairs
@@ -26,9 +27,11 @@ STATISTICS = {d: method_options.statistics_specs(config["training"], c["backbone
 # Per dataset: the online streams at every seed (adaptloc.online.Stream); a given stream
 # order is checked against each dataset's split where one is written already.
 ONLINE = config["online"]
-STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]["seed"]) for d, c in DATASETS.items()}
+STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]["seed"], dataset=d,
+                              ground_truth=all(ground_truth_expected(c["type"], c["root"], t) for t in c["target_conditions"]))
+           for d, c in DATASETS.items()}
 for _d, _c in DATASETS.items():
-    check_stream_order(ONLINE, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
+    check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
 
 
 wildcard_constraints:
@@ -267,7 +270,8 @@ def stream_param(*keys):
 
     def param(w):
         s = STREAMS[w.dataset][w.stream]
-        own = dict(seed=s.seed, labels=s.labels, validation=s.validation)
+        own = dict(seed=s.seed, labels=s.labels, validation=s.validation, accept=s.accept,
+                   order=order_file(ONLINE, w.dataset))
         return canonical(dict(name=s.name, start=s.start, **{k: own[k] if k in own else ONLINE[k] for k in keys}))
 
     return param
@@ -308,6 +312,28 @@ def fewshot_labels(w):
     return [f"results/{w.dataset}/correspondences/{w.condition}.h5"] if STREAMS[w.dataset][w.stream].start_trained else []
 
 
+def fewshot_shots(w):
+    """(shots, seed) of a start method trained on fewer shots (its updates replay only
+    those), else None."""
+    s = STREAMS[w.dataset][w.stream]
+    spec = SPECS[w.dataset][s.start] if s.start_trained else None
+    return [spec.shots, spec.training["shots_seed"]] if spec and spec.shots else None
+
+
+def fewshot_split(w):
+    return [f"results/{w.dataset}/splits.csv"] if fewshot_shots(w) else []
+
+
+def stream_statistics(w):
+    """The loss statistics of the stream's method ('auto' weights), for a stream from a
+    few-shot method; a stream with no labelled image measures its own at its first update."""
+    s = STREAMS[w.dataset][w.stream]
+    statistics = SPECS[w.dataset][s.method].statistics
+    if not (s.start_trained and statistics):
+        return []
+    return [f"results/{w.dataset}/adaptation/loss_statistics/{statistics}/{w.condition}.csv"]
+
+
 def stream_rounds(w, name):
     """A file of every round and target condition of the stream, round by round."""
     conditions = DATASETS[w.dataset]["target_conditions"]
@@ -339,12 +365,26 @@ def online_runs(w):
 
 
 def online_pairs(w):
-    """Each stream against its start method (on arrival and after), and against its oracle."""
+    """The dataset's streams against their start method (on arrival and after), the
+    streams of the acceptance rule against the control (the same updates with no query
+    accepted), the oracle against them, and the transductive ceiling against the oracle:
+    the rungs of the ceiling ladder."""
+    streams = {f: c for f, c in ONLINE["streams"].items() if f in {stream_family(s) for s in STREAMS[w.dataset]}}
     out = []
-    for family, c in ONLINE["streams"].items():
+    for family, c in streams.items():
         out += [[family, c["start"]], [f"{family} after", c["start"]]]
-    oracles = {c["start"]: f for f, c in ONLINE["streams"].items() if c["labels"] == "ground_truth"}
-    for family, c in ONLINE["streams"].items():
-        if c["labels"] == "estimated" and c["start"] in oracles:
-            out.append([oracles[c["start"]], family])
+
+    def kind(c):
+        return "control" if c["accept"] == "none" else "ceiling" if c["accept"] == "all" else \
+            "oracle" if c["labels"] == "ground_truth" else "estimated"
+
+    by_kind = {}
+    for family, c in streams.items():
+        by_kind.setdefault((kind(c), c["start"]), []).append(family)
+    for family, c in streams.items():
+        below = {"estimated": "control", "oracle": "estimated", "ceiling": "oracle"}.get(kind(c))
+        for other in by_kind.get((below, c["start"]), []):
+            out.append([family, other])
+            if kind(c) == "ceiling":
+                out.append([f"{family} after", f"{other} after"])
     return sorted(out)  # a list param: in one order whatever the config's

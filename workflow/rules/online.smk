@@ -33,6 +33,7 @@ rule online_matches:
     input:
         queries="results/{dataset}/online/{stream}/{batch}/features.h5",
         db=learned_db_features,
+        model=learned_map,
         pairs="results/{dataset}/pairs/queries.txt",
         split="results/{dataset}/splits.csv",
     output:
@@ -42,6 +43,7 @@ rule online_matches:
         stream=stream_param(*NAMES),
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
+        map_keypoints_only=config["matching"]["map_keypoints_only"],
         matcher=config["matching"]["method"],
         device=config["device"],
     log:
@@ -97,7 +99,8 @@ rule online_labels:
         correspondences="results/{dataset}/online/{stream}/round{round}/{condition}/correspondences.h5",
     params:
         dataset=dataset_params,
-        stream=stream_param(*NAMES, "min_inliers", "agreement", "pseudo_validation", "labels", "validation"),
+        stream=stream_param(*NAMES, "min_inliers", "half_min_inliers", "agreement", "pseudo_validation", "labels",
+                            "validation", "accept"),
         num_pairs=config["localization"]["num_pairs"],
         ransac_max_error=config["localization"]["ransac_max_error"],
         options=canonical(config["correspondences"]),
@@ -117,16 +120,19 @@ rule online_adapt:
         previous=previous_model,
         rounds=replayed_labels,
         fewshot=fewshot_labels,
+        split=fewshot_split,
+        statistics=stream_statistics,
         features=learned_db_features,
     output:
         model="results/{dataset}/online/{stream}/round{round}/{condition}/model.pt",
         log="results/{dataset}/online/{stream}/round{round}/{condition}/training_log.csv",
     params:
         dataset=dataset_params,
-        stream=stream_param("seed", "steps"),
+        stream=stream_param("seed", "steps", "accept"),
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
         method=lambda w: canonical(SPECS[w.dataset][STREAMS[w.dataset][w.stream].method].param()),
+        fewshot_shots=fewshot_shots,
         device=config["device"],
     log:
         "results/{dataset}/logs/online-{stream}-round{round}-{condition}-adapt.log",

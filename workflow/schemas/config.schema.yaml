@@ -376,9 +376,12 @@ properties:
         minimum: 0
         default: 0
       order:
-        description: a file listing the test queries in stream order, one name per line (null - the seeded order)
-        type: [string, "null"]
-        default: null
+        description: >-
+          dataset name -> a file listing its test queries in stream order, one name per line (a dataset
+          not named here: the seeded order)
+        type: object
+        additionalProperties: {type: string}
+        default: {}
       steps:
         description: >-
           training steps of each round's update, from the previous round's network: a third of a few-shot
@@ -391,9 +394,17 @@ properties:
         type: integer
         minimum: 4
         default: 15
+      half_min_inliers:
+        description: >-
+          PnP inliers each half of the split-half check needs on its own (it has half the keypoints: half of
+          min_inliers, rounded up)
+        type: integer
+        minimum: 4
+        default: 8
       agreement:
         description: >-
-          (metres, degrees) within which the two poses of the split-half check must agree: the loosest
+          (metres, degrees) within which the two poses of the split-half check must agree, and the accepted
+          pose with each of them: the loosest
           agreement whose accepted few-shot images (train + val, pretrained XFeat) were >= 95 % right within
           0.5 m, 5 degrees (25 of 26; 0.25 m, 2 degrees: 22 of 23; 1 m, 10 degrees: 25 of 27; benchmarks/online_acceptance.md)
         type: array
@@ -415,7 +426,13 @@ properties:
         items: {type: integer, minimum: 0}
         default: [0, 1, 2]
       streams:
-        description: "name -> start: the method round 1 localizes with; method: whose losses and options the updates use; labels: estimated (the method) or ground_truth (the oracle ceiling)"
+        description: >-
+          name -> start: the method round 1 localizes with; method: whose losses and options the updates
+          use; labels: estimated (the method) or ground_truth (the oracle, on the same accepted queries);
+          accept: rule (the acceptance rule), none (the control: no query accepted, every update trains on
+          the start's few-shot images alone) or all (every query with its true pose: the transductive
+          ceiling, with labels ground_truth). Streams that read ground truth are left out for a dataset
+          without it
         type: object
         additionalProperties:
           type: object
@@ -425,10 +442,12 @@ properties:
             start: {type: string}
             method: {type: string, default: ours}
             labels: {enum: [estimated, ground_truth], default: estimated}
+            accept: {enum: [rule, none, all], default: rule}
         default:
-          online: {start: ours, method: ours, labels: estimated}
-          online-zero: {start: pretrained, method: ours, labels: estimated}
-          online-oracle: {start: ours, method: ours, labels: ground_truth}
+          online: {start: ours, method: ours, labels: estimated, accept: rule}
+          online-steps: {start: ours, method: ours, labels: estimated, accept: none}
+          online-zero: {start: pretrained, method: ours, labels: estimated, accept: rule}
+          online-oracle: {start: ours, method: ours, labels: ground_truth, accept: rule}
   evaluation:
     type: object
     additionalProperties: false

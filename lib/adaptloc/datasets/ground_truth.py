@@ -3,9 +3,17 @@ in the submission format (names as the dataset's submissions name images)."""
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 from ..io.poses import read_poses
 from .base import Dataset, DatasetError, first_names
+
+
+def ground_truth_expected(kind: str, root: str | Path, condition: str) -> bool:
+    """Whether a dataset's `condition` will have ground-truth poses, known before it is
+    loaded (the workflow decides from it which streams it can score): a synthetic dataset
+    always (its generator writes them), any other where `ground_truth/{condition}.txt` is."""
+    return kind == "synthetic" or (Path(root) / "ground_truth" / f"{condition}.txt").is_file()
 
 
 def attach_ground_truth(dataset: Dataset) -> Dataset:
