@@ -84,7 +84,7 @@ training:
   margin: 1.0
   softmatch_temperature: 0.02
   min_word_samples: 8
-  xfeat: {lr: 1.0e-4, steps: 300, seed: 0}
+  xfeat: {lr: 1.0e-4, steps: 150, seed: 0}
   d2net: {lr: 1.0e-5, steps: 300, seed: 0}
   disk: {lr: 1.0e-4, steps: 300, seed: 0}
 

@@ -201,3 +201,9 @@ def test_matching_onto_map_keypoints_only(world, tmp_path):
     assert np.array_equal(m0, np.stack([rows, observing[ref][expected.numpy()[rows]]], 1))
     with pytest.raises(ValueError, match="no entry among the candidate keypoints"):
         match_features(d / "queries.h5", [(query, ref)], tmp_path / "n.h5", features_path1=d / "features.h5", candidates1={})
+    # A reference image that observes no map point: nothing to match, for MNN and SIFT's rule alike.
+    for method in ("mnn", "sift"):
+        match_features(d / "queries.h5", [(query, ref)], tmp_path / f"e-{method}.h5", method=method,
+                       features_path1=d / "features.h5", candidates1={ref: np.zeros(0, np.int64)})
+        with h5py.File(tmp_path / f"e-{method}.h5") as f:
+            assert len(read_matches(f, query, ref)[0]) == 0

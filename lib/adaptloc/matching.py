@@ -202,8 +202,8 @@ def match_features(
             else:
                 m0, s0 = (t.cpu().numpy() for t in mutual_nearest_neighbours(d0, d1, min_similarity))
             # Back to the full keypoint lists: name1's indices, and a row for every keypoint of name0.
-            if keep1 is not None:
-                m0 = np.where(m0 >= 0, keep1[np.maximum(m0, 0)], -1)
+            if keep1 is not None:  # (a reference image that observes no map point has nothing to match)
+                m0 = np.where(m0 >= 0, keep1[np.maximum(m0, 0)], -1) if len(keep1) else np.full_like(m0, -1)
             if keep0 is not None:
                 m0, s0 = _scatter_rows(m0, s0, keep0, n0)
             write_matches(out, name0, name1, m0, s0)

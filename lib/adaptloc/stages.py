@@ -218,11 +218,14 @@ def registration_features(*, dataset: dict, split: Path, options: dict, threads:
                             attrs=dict(dataset=ds.name, images="registration (train, val)", options=dict(options)))
 
 
-def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int, threads: int, shard: str | None,
-                         output: Path) -> Path:
-    """SIFT matches of the few-shot images to their retrieved reference images."""
+def registration_matches(*, queries: Path, db: Path, model: Path, pairs: Path, num_pairs: int, map_keypoints_only: bool,
+                         threads: int, shard: str | None, output: Path) -> Path:
+    """SIFT matches of the few-shot images to their retrieved reference images; with
+    `map_keypoints_only`, to the reference keypoints that observe a point of the SIFT
+    model `model` only (the others can give no 2D–3D correspondence)."""
     fix_threads(threads)
     from .io.h5 import list_groups, open_h5
+    from .localization import map_keypoints
     from .matching import match_features
     from .pairs import top_pairs
 
@@ -230,7 +233,9 @@ def registration_matches(*, queries: Path, db: Path, pairs: Path, num_pairs: int
         names = set(list_groups(f))
     chosen = chunk(top_pairs(read_pairs(pairs), names, num_pairs), shard)
     return match_features(queries, chosen, output, method="sift", features_path1=db,
-                          attrs=dict(pairs=str(pairs), num_pairs=num_pairs) | shard_attrs(shard, chosen))
+                          candidates1=map_keypoints(model) if map_keypoints_only else None,
+                          attrs=dict(pairs=str(pairs), num_pairs=num_pairs, map_keypoints_only=map_keypoints_only)
+                          | shard_attrs(shard, chosen))
 
 
 def registration(*, dataset: dict, condition: str, split: Path, features: Path, matches: Path, pairs: Path, model: Path,

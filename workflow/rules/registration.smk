@@ -26,11 +26,13 @@ rule registration_matches:
     input:
         queries="results/{dataset}/features/sift-registration.h5",
         db="results/{dataset}/features/sift-db.h5",
+        model="results/{dataset}/sfm/sift",
         pairs="results/{dataset}/pairs/queries.txt",
     output:
         "results/{dataset}/matches/sift-registration.h5",
     params:
         num_pairs=config["registration"]["num_pairs"],
+        map_keypoints_only=config["registration"]["map_keypoints_only"],
     log:
         "results/{dataset}/logs/matches-sift-registration.log",
     threads: 2

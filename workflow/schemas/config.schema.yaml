@@ -209,6 +209,14 @@ properties:
       min_inliers: {description: PnP inliers an image needs to be kept (paper 15), type: integer, minimum: 4, default: 15}
       min_train_images: {description: fewer kept training images than this stops before training, type: integer, minimum: 1, default: 5}
       num_pairs: {description: retrieved references matched per image, type: integer, minimum: 1, default: 30}
+      map_keypoints_only:
+        description: >-
+          match the SIFT features of a few-shot image only to the reference keypoints that observe a point of
+          the SIFT model (the others can give no 2D-3D correspondence; the ratio test then runs among those):
+          on the development benchmark 11 of 20 training and 8 of 16 validation images kept instead of 10 and
+          6, none wrong, in a fifth of the matching time (docs/results.md)
+        type: boolean
+        default: true
       ransac_max_error: {description: PnP RANSAC threshold in pixels, type: number, exclusiveMinimum: 0, default: 12.0}
       refine_with_gt: {description: kept images use their ground-truth pose where the dataset has one, type: boolean, default: false}
       verify:
@@ -284,7 +292,14 @@ properties:
         default: {}
         properties:
           lr: {type: number, exclusiveMinimum: 0, default: 1.0e-4}
-          steps: {type: integer, minimum: 1, default: 300}
+          steps:
+            description: >-
+              training steps (the checkpoint kept is the best validation of every val_every): 150, decided on the
+              development benchmark (docs/results.md), whose every method kept a step at or before 100 of 300
+              (finetune 0, ours 100); the first 150 steps of a longer run are the same bits, so the networks are too
+            type: integer
+            minimum: 1
+            default: 150
           seed: {type: integer, minimum: 0, default: 0}
       d2net:
         type: object

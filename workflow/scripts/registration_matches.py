@@ -4,5 +4,6 @@ from adaptloc.stages import registration_matches
 
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    registration_matches(queries=i.queries, db=i.db, pairs=i.pairs, num_pairs=p.num_pairs, threads=snakemake.threads,
+    registration_matches(queries=i.queries, db=i.db, model=i.model, pairs=i.pairs, num_pairs=p.num_pairs,
+                         map_keypoints_only=p.map_keypoints_only, threads=snakemake.threads,
                          shard=snakemake.wildcards.get("shard"), output=o[0])
