@@ -295,8 +295,9 @@ properties:
           steps:
             description: >-
               training steps (the checkpoint kept is the best validation of every val_every): 150, decided on the
-              development benchmark (docs/results.md), whose every method kept a step at or before 100 of 300
-              (finetune 0, ours 100); the first 150 steps of a longer run are the same bits, so the networks are too
+              development benchmark (docs/results.md), where 300 steps kept step 150 (finetune) and 50 (ours), and
+              the validation matches fell after it; the first 150 steps of a longer run are the same bits, so 150
+              steps keep the same networks in half the time
             type: integer
             minimum: 1
             default: 150
