@@ -72,6 +72,31 @@ def test_layout_without_a_model_lists_images_with_their_cameras(tmp_path):
     assert "reference/sub/r1.jpg" in parts["reference"] and parts["queries"] == ["night/n0.jpg", "night/n1.jpg"]
 
 
+def test_two_conditions_whose_photos_share_a_name_stop_with_both_files(tmp_path):
+    """Submission names drop the condition folder: night/n0.jpg and dusk/n0.jpg would both
+    be n0.jpg, one pose overwriting the other in evaluation and in the online stream."""
+    write_place(tmp_path)
+    photo(tmp_path / "dusk" / "n0.jpg", seed=7)
+    with pytest.raises(DatasetError, match=r"dusk/n0.jpg and .*night/n0.jpg share the submission name 'n0.jpg'|"
+                                           r"night/n0.jpg and .*dusk/n0.jpg share the submission name 'n0.jpg'"):
+        place(tmp_path)
+    (tmp_path / "dusk" / "n0.jpg").rename(tmp_path / "dusk" / "d0.jpg")
+    assert place(tmp_path).submission_name("dusk/d0.jpg") == "d0.jpg"
+
+
+def test_photos_of_one_camera_share_their_intrinsics_in_mapping():
+    from adaptloc.camera import Camera
+    from adaptloc.mapping import camera_key
+
+    phone, other = (Camera.from_tokens(line.split()) for line in ("SIMPLE_RADIAL 96 72 115.2 48 36 0", "SIMPLE_RADIAL 72 96 115.2 36 48 0"))
+    a, b = View("reference/a.jpg", phone), View("reference/b.jpg", phone)
+    assert camera_key(a, "EXIF", True) == camera_key(b, "EXIF", True)
+    assert camera_key(a, "EXIF", True) != camera_key(View("reference/sub/c.jpg", phone), "EXIF", True)  # another folder
+    assert camera_key(a, "EXIF", True) != camera_key(View("reference/d.jpg", other), "EXIF", True)  # another size
+    assert camera_key(a, "EXIF", False) != camera_key(b, "EXIF", False)  # one camera per photo, when asked
+    assert camera_key(a, "config: reference", False) == camera_key(b, "config: reference", False)
+
+
 def test_too_few_reference_images_names_the_folder(tmp_path):
     write_place(tmp_path, n_reference=2)
     with pytest.raises(DatasetError, match=r"reference: 2 images; a map needs at least 3 overlapping photos"):

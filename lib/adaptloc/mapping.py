@@ -56,9 +56,21 @@ def mapping_pairs(names: list[str], features_path: Path, *, exhaustive_max_image
     return pairs
 
 
-def _database(views, sources, prefix, features_path, matches_path, pairs, database_path) -> dict[str, int]:
-    """A COLMAP database of the views (names without `prefix`), one camera per image but
-    one per configured folder, with our keypoints and raw matches."""
+def camera_key(view: View, source: str, shared: bool) -> str:
+    """Which images share one set of intrinsics in mapping: a configured folder's camera;
+    with `shared`, as COLMAP's image reader groups them, the photos of one folder with the
+    same size and the same prior (the same EXIF focal length, or none); else one camera
+    per image."""
+    if source.startswith("config"):
+        return source
+    if not shared:
+        return view.name
+    return f"{Path(view.name).parent}|{view.camera.to_line()}|{source}"
+
+
+def _database(views, sources, prefix, features_path, matches_path, pairs, database_path, shared_cameras) -> dict[str, int]:
+    """A COLMAP database of the views (names without `prefix`), their cameras grouped by
+    `camera_key`, with our keypoints and raw matches."""
     import pycolmap
 
     db = pycolmap.Database.open(str(database_path))
@@ -67,7 +79,7 @@ def _database(views, sources, prefix, features_path, matches_path, pairs, databa
     with open_h5(features_path) as ff:
         for image_id, view in enumerate(views, 1):
             source = sources.get(view.name, "")
-            key = source if source.startswith("config") else view.name  # a configured folder shares its camera
+            key = camera_key(view, source, shared_cameras)
             if key not in camera_ids:
                 camera_ids[key] = len(camera_ids) + 1
                 camera = pycolmap.Camera(camera_id=camera_ids[key], **view.camera.to_dict())
@@ -108,11 +120,14 @@ def largest_reconstruction(models: dict, names: list[str]):
 
 def map_images(views: list[View], sources: dict[str, str], image_root: Path, features_path: Path, matches_path: Path,
                pairs: list[tuple[str, str]], output: Path, *, min_num_matches: int, min_inliers: int,
-               init_min_num_inliers: int, init_min_tri_angle: float, ignore_redundant_points: bool, seed: int) -> Path:
+               init_min_num_inliers: int, init_min_tri_angle: float, ignore_redundant_points: bool, seed: int,
+               shared_cameras: bool, refine_given_cameras: bool) -> Path:
     """Incremental mapping of `views` (all under `image_root`) into the COLMAP model
     `output/` (image names relative to `image_root`): matches verified by pycolmap's
     two-view geometry, then pycolmap.incremental_mapping; the largest reconstruction is
-    written, every image outside it named in the log as unregistered.
+    written, every image outside it named in the log as unregistered. Cameras are grouped
+    by `camera_key`; where every camera is given in the config, bundle adjustment holds
+    their intrinsics fixed (COLMAP's ba_refine_* options) unless `refine_given_cameras`.
 
     The mapping runs on one thread, as the triangulation (`sfm.triangulate_model`): on two,
     the same inputs gave different models (Sacré-Cœur: one run in two), and one thread
@@ -128,7 +143,7 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
     tmp.mkdir()
     try:
         database = tmp / "database.db"
-        _database(views, sources, prefix, features_path, matches_path, pairs, database)
+        _database(views, sources, prefix, features_path, matches_path, pairs, database, shared_cameras)
         with open(tmp / "pairs.txt", "w") as f:
             f.writelines(f"{a[len(prefix):]} {b[len(prefix):]}\n" for a, b in pairs)
         verify = pycolmap.TwoViewGeometryOptions()
@@ -151,6 +166,14 @@ def map_images(views: list[View], sources: dict[str, str], image_root: Path, fea
         options.mapper.init_min_tri_angle = init_min_tri_angle
         options.mapper.ba_global_ignore_redundant_points3D = ignore_redundant_points
         options.min_model_size = 3  # COLMAP's 10 would discard a small place's only model
+        given = [sources.get(v.name, "").startswith("config") for v in views]
+        if all(given) and not refine_given_cameras:
+            options.ba_refine_focal_length = options.ba_refine_principal_point = options.ba_refine_extra_params = False
+            logger.info("every camera is given in the config: bundle adjustment keeps their intrinsics")
+        elif any(given) and not refine_given_cameras:
+            logger.warning("%d of %d images have a camera given in the config, the others not: bundle adjustment refines "
+                           "every camera (COLMAP's options are global); give every folder's camera to keep them",
+                           sum(given), len(views))
         options.num_threads = 1
         options.random_seed = options.mapper.random_seed = seed
         (tmp / "sparse").mkdir()

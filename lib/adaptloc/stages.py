@@ -140,8 +140,8 @@ def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, option
     return map_images(ds.references, ds.camera_sources, ds.image_root / REFERENCE, features, matches, read_pairs(pairs),
                       output, min_num_matches=options["min_num_matches"], min_inliers=options["min_inliers"],
                       init_min_num_inliers=options["init_min_num_inliers"], init_min_tri_angle=options["init_min_tri_angle"],
-                      ignore_redundant_points=options["ignore_redundant_points"],
-                      seed=options["seed"])
+                      ignore_redundant_points=options["ignore_redundant_points"], seed=options["seed"],
+                      shared_cameras=options["shared_cameras"], refine_given_cameras=options["refine_given_cameras"])
 
 
 def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) -> Path:

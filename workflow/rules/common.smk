@@ -72,6 +72,11 @@ def maps_itself(dataset):
     return DATASETS[dataset]["type"] == "colmap" and place_model(dataset).startswith("results/")
 
 
+def mapping_options(*keys):
+    """The mapping options one rule reads (only those: changing another reruns nothing of it)."""
+    return canonical({k: config["mapping"][k] for k in keys})
+
+
 def mapped_model(w):
     """The mapping rule's model, for the stages that load a colmap dataset without a model
     of its own (its references have poses only once it is mapped); nothing otherwise."""

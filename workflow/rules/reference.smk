@@ -110,7 +110,7 @@ rule mapping_pairs:
         "results/{dataset}/pairs/mapping.txt",
     params:
         dataset=unposed_dataset_params,
-        options=canonical(config["mapping"]),
+        options=mapping_options("exhaustive_max_images", "num_pairs", "num_words", "seed"),
     log:
         "results/{dataset}/logs/pairs-mapping.log",
     threads: 1
@@ -150,7 +150,8 @@ rule mapping:
         directory("results/{dataset}/sfm/mapped"),
     params:
         dataset=unposed_dataset_params,
-        options=canonical(config["mapping"]),
+        options=mapping_options("min_inliers", "min_num_matches", "init_min_num_inliers", "init_min_tri_angle",
+                                "ignore_redundant_points", "seed", "shared_cameras", "refine_given_cameras"),
     log:
         "results/{dataset}/logs/mapping.log",
     threads: 1  # deterministic: see map_images

@@ -179,6 +179,19 @@ properties:
       min_num_matches: {description: "verified matches a pair needs to join the reconstruction (COLMAP 15)", type: integer, minimum: 5, default: 15}
       init_min_num_inliers: {description: "two-view inliers of the initial pair (COLMAP 100; relaxed by COLMAP when none qualifies)", type: integer, minimum: 10, default: 100}
       init_min_tri_angle: {description: "degrees; median triangulation angle of the initial pair (COLMAP 16)", type: number, exclusiveMinimum: 0, default: 16.0}
+      shared_cameras:
+        description: >-
+          photos of one folder with the same size and the same prior intrinsics (the same EXIF focal length, or
+          none) share one set of intrinsics, as COLMAP's image reader groups a camera's photos; false: one camera
+          per photo (a folder given in `cameras` always shares its camera)
+        type: boolean
+        default: true
+      refine_given_cameras:
+        description: >-
+          bundle adjustment refines the intrinsics given in `cameras` too (false: where every camera is given,
+          they stay as given, as the queries of the same folders keep them)
+        type: boolean
+        default: false
       seed: {description: RANSAC and mapping seed, type: integer, minimum: 0, default: 0}
   vocabulary:
     type: object

@@ -59,6 +59,21 @@ class Dataset:
     # pretrained network still localizes them, and adaptation stops (check_enough_kept).
     small_split_is_test: bool = False
 
+    def __post_init__(self):
+        self.check_submission_names()
+
+    def check_submission_names(self) -> None:
+        """Every query has its own submission name, across conditions too: one poses file
+        holds them all (evaluation, the online stream's acceptance and its after-the-stream
+        batch read poses by that name), so two that share one would overwrite each other."""
+        seen: dict[str, str] = {}
+        for views in (*self.queries.values(), *self.training_pool.values()):
+            for v in views:
+                other = seen.setdefault(self.submission_name(v.name), v.name)
+                if other != v.name:
+                    raise DatasetError(f"{self.image_root / other} and {self.image_root / v.name} share the submission name "
+                                       f"{self.submission_name(v.name)!r}, so their poses cannot be told apart; rename one")
+
     @property
     def conditions(self) -> list[str]:
         return list(self.queries)
