@@ -222,6 +222,28 @@ def test_sacre_coeur_all_ten_photos_are_mapped_from_scratch(sacre_coeur):
     assert read_model(sacre_coeur / "xfeat").num_reg_images() == 10  # the learned map from those poses
 
 
+def test_sacre_coeur_mapped_and_aligned_to_positions_puts_its_cameras_there(sacre_coeur, tmp_path):
+    """The real mapped model against positions that are a known similarity of its own
+    centres (scale 23.5, rotated, moved: a model in metres elsewhere), one of them 30 m off:
+    the aligned centres lie at the positions, the bad one named and left out."""
+    from adaptloc.alignment import align_model
+    from adaptloc.geometry import qvec_to_rotmat
+
+    rec = read_model(sacre_coeur / "mapped")
+    own = {im.name: im.projection_center() for im in rec.images.values()}
+    R = qvec_to_rotmat(np.array([0.9, 0.1, -0.3, 0.3]) / np.linalg.norm([0.9, 0.1, -0.3, 0.3]))
+    world = {n: 23.5 * R @ c + np.array([412.0, -37.0, 8.0]) for n, c in own.items()}
+    bad = sorted(world)[4]
+    given = dict(world, **{bad: world[bad] + np.array([30.0, 0.0, 0.0])})
+    align_model(sacre_coeur / "mapped", given, tmp_path / "aligned", tmp_path / "alignment.csv", max_error=1.0,
+                source="positions.txt")
+    got = {im.name: im.projection_center() for im in read_model(tmp_path / "aligned").images.values()}
+    extent = np.ptp(np.array(list(world.values())), axis=0).max()
+    assert max(np.linalg.norm(got[n] - world[n]) for n in world) < 1e-3 * extent
+    report = pd.read_csv(tmp_path / "alignment.csv")
+    assert report.set_index("name").inlier.to_dict() == {n: n != bad for n in world}
+
+
 def test_sacre_coeur_night_photo_is_localized_with_its_inliers_reported(sacre_coeur):
     poses = (sacre_coeur / "poses.txt").read_text().split()
     assert poses[0] == "night.jpg" and len(poses) == 8
@@ -286,6 +308,16 @@ def test_dry_run_of_a_place_maps_it_first_unless_it_has_a_model(tmp_path):
     assert out.count("rule mapping:") == 1 and "results/place/sfm/mapped" in out
     # SIFT is extracted once: mapping and the registration map read the same file.
     assert out.count("output: results/place/features/sift-db.h5") == 1 and "features/sift-mapping.h5" not in out
+    # With the references' positions the mapped model is aligned to the world, and every later stage reads that one.
+    (tmp_path / "positions.txt").write_text("r0.jpg 0 0 0\nr2.jpg 5 0 0\nsub/r1.jpg 0 5 0\n")
+    aligned = write_config(tmp_path / "aligned.yaml", {"datasets": {"place": {
+        "type": "colmap", "root": "datasets/place", "positions": str(tmp_path / "positions.txt")}}})
+    r = snakemake(tmp_path, aligned, "results/place/recall.csv")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout + r.stderr
+    assert out.count("rule align_model:") == 1 and "input: results/place/manifest/reference.csv, results/place/sfm/mapped" in out
+    sfm_inputs = out.split("rule sfm:")[1].split("output:")[0]
+    assert "results/place/sfm/aligned" in sfm_inputs and "results/place/sfm/mapped" not in sfm_inputs
     # With a model of its own the place is not mapped.
     views = [View(v.name.split("/", 1)[1], v.camera, random_pose(np.random.default_rng(i)))
              for i, v in enumerate(place(tmp_path / "datasets" / "place").references)]

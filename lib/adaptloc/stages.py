@@ -144,6 +144,25 @@ def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, option
                       shared_cameras=options["shared_cameras"], refine_given_cameras=options["refine_given_cameras"])
 
 
+def align_model(*, dataset: dict, model: Path, positions: str, max_error: float, output: Path, report: Path) -> Path:
+    """The mapped model in the world's frame and metres (adaptloc.alignment): aligned to the
+    positions of `positions` (a file of 'name x y z', or 'exif': the photos' GPS)."""
+    from .alignment import align_model as align, exif_positions, read_positions
+    from .datasets.colmap import REFERENCE
+
+    ds = load_dataset(**dataset)
+    names = [v.name for v in ds.references]
+    if positions == "exif":
+        found = exif_positions(ds.image_root, names)
+        logger.info("EXIF GPS in %d of %d reference photos%s", len(found), len(names),
+                    "" if len(found) == len(names) else f" (none in {len(names) - len(found)}: aligned on the others)")
+        source = f"the EXIF GPS of {ds.image_root / REFERENCE}"
+        found = {n.removeprefix(REFERENCE + "/"): xyz for n, xyz in found.items()}
+    else:
+        found, source = read_positions(Path(positions)), str(positions)
+    return align(model, found, output, report, max_error=max_error, source=source)
+
+
 def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) -> Path:
     """Coarse visual words of the reference descriptors (VW-CORAL, CD-SOS, retrieval)."""
     from .vocabulary import build_vocabulary

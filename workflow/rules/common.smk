@@ -24,11 +24,31 @@ METHODS = MAIN_METHODS | sweep_methods(MAIN_METHODS, config["sweeps"])
 # statistics its 'auto' weights read: file name -> the options they are measured with.
 SPECS = {d: method_options.method_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
 STATISTICS = {d: method_options.statistics_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
+
+
+def scored(dataset):
+    """Whether every target condition has ground truth in the model's frame (a place mapped
+    from scratch and not aligned to the world has none: load_colmap)."""
+    c = DATASETS[dataset]
+    if c["type"] == "colmap" and place_model(dataset).endswith("/sfm/mapped"):
+        return False
+    return all(ground_truth_expected(c["type"], c["root"], t) for t in c["target_conditions"])
+
+
+def place_model(dataset):
+    """A colmap dataset's reference model: the user's reference_model/ where it holds one
+    (decided when the DAG is built), else the mapping rule's, aligned to the world where
+    the dataset gives the references' positions (the alignment rule's)."""
+    own = Path(DATASETS[dataset]["root"]) / "reference_model"
+    if has_model(own):
+        return str(own)
+    return f"results/{dataset}/sfm/aligned" if DATASETS[dataset].get("positions") else f"results/{dataset}/sfm/mapped"
+
+
 # Per dataset: the online streams at every seed (adaptloc.online.Stream); a given stream
 # order is checked against each dataset's split where one is written already.
 ONLINE = config["online"]
-STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]["seed"], dataset=d,
-                              ground_truth=all(ground_truth_expected(c["type"], c["root"], t) for t in c["target_conditions"]))
+STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]["seed"], dataset=d, ground_truth=scored(d))
            for d, c in DATASETS.items()}
 for _d, _c in DATASETS.items():
     check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
@@ -56,15 +76,16 @@ def dataset_params(wildcards):
     c = DATASETS[wildcards.dataset]
     params = dict(name=wildcards.dataset, type=c["type"], root=c["root"], target_conditions=c["target_conditions"])
     if c["type"] == "colmap":
-        params |= dict(model=place_model(wildcards.dataset), cameras=c["cameras"])
+        model = place_model(wildcards.dataset)
+        params |= dict(model=model, cameras=c["cameras"], metric=not model.endswith("/sfm/mapped"))
     return canonical(params)
 
 
-def place_model(dataset):
-    """A colmap dataset's reference model: the user's reference_model/ where it holds one
-    (decided when the DAG is built), else the one the mapping rule writes."""
-    own = Path(DATASETS[dataset]["root"]) / "reference_model"
-    return str(own) if has_model(own) else f"results/{dataset}/sfm/mapped"
+def positions_file(w):
+    """The positions file a place is aligned to (none for EXIF GPS: the photos are the manifest's)."""
+    positions = DATASETS[w.dataset].get("positions")
+    return [positions] if positions and positions != "exif" else []
+
 
 
 def maps_itself(dataset):
@@ -101,7 +122,7 @@ def reference_features_dataset(w):
 
 def unposed_dataset_params(w):
     """The dataset before mapping: reference images with intrinsics from the config or EXIF."""
-    return canonical(dataset_params(w) | dict(model=None))
+    return canonical(dataset_params(w) | dict(model=None, metric=False))
 
 
 def dataset_files(wildcards):

@@ -160,3 +160,27 @@ rule mapping:
         runtime=240,
     script:
         "../scripts/mapping.py"
+
+
+# A mapped place in the world's frame and metres, where the dataset gives its references'
+# positions (datasets.*.positions: a file, or exif): every later stage reads this model.
+rule align_model:
+    input:
+        dataset="results/{dataset}/manifest/reference.csv",
+        model="results/{dataset}/sfm/mapped",
+        positions=positions_file,
+    output:
+        model=directory("results/{dataset}/sfm/aligned"),
+        report="results/{dataset}/report/alignment.csv",
+    params:
+        dataset=unposed_dataset_params,
+        positions=lambda w: DATASETS[w.dataset]["positions"],
+        max_error=config["mapping"]["alignment_max_error"],
+    log:
+        "results/{dataset}/logs/alignment.log",
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    script:
+        "../scripts/align_model.py"

@@ -186,6 +186,13 @@ properties:
           per photo (a folder given in `cameras` always shares its camera)
         type: boolean
         default: true
+      alignment_max_error:
+        description: >-
+          metres within which a reference position must lie of its aligned camera to count in the alignment
+          (datasets.*.positions; pycolmap's RANSAC threshold): phone GPS is good to a few metres
+        type: number
+        exclusiveMinimum: 0
+        default: 5.0
       refine_given_cameras:
         description: >-
           bundle adjustment refines the intrinsics given in `cameras` too (false: where every camera is given,
@@ -564,6 +571,14 @@ $defs:
         type: object
         additionalProperties: {type: string}
         default: {}
+      positions:
+        description: >-
+          (type colmap, mapped from scratch) where the reference photos were taken, to align the mapped
+          model to the world's frame and metres: a file of 'name x y z' lines (metres; names as under
+          reference/), or exif for the photos' GPS. Null: the model stays in the reconstruction's own frame
+          and scale, so metric settings and ground truth cannot be used on it (docs/design.md)
+        type: [string, "null"]
+        default: null
       synthetic:
         description: options of the synthetic scene generator (type synthetic only)
         $ref: "synthetic.schema.yaml"

@@ -105,10 +105,13 @@ def read_model_views(root: Path, model: Path, strict: bool, images: list[str]) -
 
 
 def load_colmap(root: Path, name: str = "place", target_conditions: list[str] | None = None, model: str | None = None,
-                cameras: dict[str, str] | None = None) -> Dataset:
+                cameras: dict[str, str] | None = None, metric: bool = True) -> Dataset:
     """A place as a Dataset. `model`: the COLMAP model giving the references' poses and
-    intrinsics (the user's reference_model/ or the mapped one); None: references without
-    poses, with intrinsics from the config or EXIF (what mapping starts from)."""
+    intrinsics (the user's reference_model/, the mapped one or the mapped one aligned to
+    the world); None: references without poses, with intrinsics from the config or EXIF
+    (what mapping starts from). `metric`: the model is in the world's frame and metres, as
+    `ground_truth/` is; a mapped model that is not (its own frame and scale) gets no ground
+    truth, which could only be scored in another frame."""
     root = Path(root)
     cameras = dict(cameras or {})
     if not (root / REFERENCE).is_dir():
@@ -142,4 +145,11 @@ def load_colmap(root: Path, name: str = "place", target_conditions: list[str] | 
     dataset = Dataset(name=name, root=root, image_root=root, references=references, queries=queries,
                       target_conditions=target_conditions, submission_under_condition=True, camera_sources=sources,
                       small_split_is_test=True)
+    if not metric:
+        unscored = sorted(p.name for p in (root / "ground_truth").glob("*.txt")) if (root / "ground_truth").is_dir() else []
+        if unscored:
+            logger.warning("%s: ground truth %s not scored: the mapped model is in the reconstruction's own frame and scale, "
+                           "not the ground truth's; give datasets.%s.positions (a file of 'name x y z', or exif) to align "
+                           "it to the world", root, ", ".join(unscored), name)
+        return dataset
     return attach_ground_truth(dataset)
