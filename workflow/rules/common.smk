@@ -2,6 +2,7 @@
 import re
 from pathlib import Path
 
+from adaptloc import logger
 from adaptloc import methods as method_options
 from adaptloc.config import canonical
 from adaptloc.datasets.manifest import fingerprint
@@ -52,6 +53,10 @@ STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]
            for d, c in DATASETS.items()}
 for _d, _c in DATASETS.items():
     check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
+    if _c["type"] == "colmap" and place_model(_d).endswith("/sfm/mapped"):
+        logger.warning("%s is mapped in the reconstruction's own frame and units, not metres: pairs.depth_range and "
+                       "online.agreement apply in those units and ground truth is not scored; give datasets.%s.positions "
+                       "(a file of 'name x y z', or exif) to align it to the world", _d, _d)
 
 
 wildcard_constraints:
