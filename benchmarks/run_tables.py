@@ -7,12 +7,13 @@ A table's place in a document is a pair of markers naming the report it comes fr
     <!-- /run table -->
 
     python benchmarks/run_tables.py write README.md docs/results.md   # every table from its report
+    python benchmarks/run_tables.py write README.md --commit 87af9f7  # the commit the run was made at
     python benchmarks/run_tables.py check                             # README.md's tables against the reports
     python benchmarks/run_tables.py check --report /elsewhere/results/demo/report/recall.md
 
 `write` copies each report's tables (the report's note on the machine is left out) under a
-line saying when the report was written, at which commit and on which machine (this one:
-run it where the run was made, right after it). `check` says whether a report agrees with
+line saying when the report was written, at which commit (`--commit`, else the checkout's)
+and on which machine (this one: run it where the run was made). `check` says whether a report agrees with
 the document's table, row for row: exit 0 when every table agrees, 1 with the rows that
 differ; `--report` compares another run's report with the table of the report of the same
 name (`make demo` runs `check` after printing its table).
@@ -75,15 +76,18 @@ def blocks(doc: Path) -> list[tuple[int, int, str]]:
     return out
 
 
-def write(doc: Path) -> None:
+def write(doc: Path, made_at: str | None = None) -> None:
     from adaptloc.config import load_config
 
     lines = doc.read_text().splitlines()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     for start, end, report in reversed(blocks(doc)):
         path = PROJECT / report
-        made = datetime.date.fromtimestamp(path.stat().st_mtime).isoformat() if path.exists() else "?"
-        stamp = (f"{STAMP}{report}` of {made}, commit {commit()}, {cpu_model()}, {cores} cores, "
+        if not path.exists():
+            print(f"{doc}: no {report} yet; its table is left as it was")
+            continue
+        made = datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()
+        stamp = (f"{STAMP}{report}` of {made}, commit {made_at or commit()}, {cpu_model()}, {cores} cores, "
                  f"cpu_isa {load_config()['cpu_isa']}:")
         lines[start + 1:end] = [stamp, "", *report_lines(path)]
         print(f"{doc}: table from {report}")
@@ -122,10 +126,11 @@ def main():
     ap.add_argument("action", choices=["write", "check"])
     ap.add_argument("docs", type=Path, nargs="*", default=[PROJECT / "README.md"])
     ap.add_argument("--report", type=Path, help="check: another run's report, against the table of the report of its name")
+    ap.add_argument("--commit", help="write: the commit the run was made at (default: the checkout's)")
     args = ap.parse_args()
     if args.action == "write":
         for doc in args.docs:
-            write(doc)
+            write(doc, args.commit)
     else:
         sys.exit(max(check(doc, args.report) for doc in args.docs))
 
