@@ -74,9 +74,10 @@ def test_ground_truth_of_unknown_images_is_named(tmp_path):
         load_aachen(tmp_path)
 
 
-def test_queries_sharing_a_submission_name_are_refused_with_ground_truth(tmp_path):
+def test_queries_sharing_a_submission_name_are_refused_naming_both(tmp_path):
     """Aachen submissions name queries by file name alone: two cameras' IMG_000.jpg would
-    take the same ground-truth pose."""
+    take the same ground-truth pose, and one's pose would overwrite the other's in the
+    poses file, ground truth or not."""
     write_aachen_layout(tmp_path)
     src = tmp_path / "images_upright" / NIGHT / "IMG_000.jpg"
     (tmp_path / "images_upright" / "query/night/other").mkdir()
@@ -84,10 +85,12 @@ def test_queries_sharing_a_submission_name_are_refused_with_ground_truth(tmp_pat
     path = tmp_path / "queries" / "night_time_queries_with_intrinsics.txt"
     first = path.read_text().splitlines(keepends=True)[0]
     path.write_text(path.read_text() + first.replace("nexus5x", "other"))
-    with pytest.raises(DatasetError, match=r"1 night queries share a submission name \(IMG_000.jpg\)"):
+    both = r"query/night/(nexus5x|other)/IMG_000.jpg and .*query/night/(nexus5x|other)/IMG_000.jpg share the submission name"
+    with pytest.raises(DatasetError, match=both):
         load_aachen(tmp_path)
     (tmp_path / "ground_truth" / "night.txt").unlink()
-    assert len(load_aachen(tmp_path).queries["night"]) == 7  # without ground truth nothing is ambiguous
+    with pytest.raises(DatasetError, match=both):
+        load_aachen(tmp_path)
 
 
 # ---------------------------------------------------------------- RobotCar layout

@@ -25,13 +25,7 @@ def attach_ground_truth(dataset: Dataset) -> Dataset:
         if not path.exists():
             continue
         poses = read_poses(path)
-        names = [dataset.submission_name(v.name) for v in views]
-        if len(set(names)) < len(names):
-            twice = sorted({n for n in names if names.count(n) > 1})
-            raise DatasetError(
-                f"{path}: {len(twice)} {condition} queries share a submission name ({first_names(twice)}), "
-                "so their poses cannot be told apart; rename the images"
-            )
+        names = [dataset.submission_name(v.name) for v in views]  # unique: Dataset.check_submission_names
         missing = [n for n in names if n not in poses]
         if missing:
             raise DatasetError(
