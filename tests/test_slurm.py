@@ -129,8 +129,8 @@ def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
     assert {"manifest", "gather_reference_features", "gather_localize", "evaluate"} <= set(local), local
     assert "rule generate_tiny:" not in log  # the local run's dataset
     # The threads Snakemake gave each rule's jobs (its `threads:`; the profile sets none).
-    threads = dict(re.findall(r"^rule (\w+):\n(?:    .*\n)*?    threads: (\d+)$", log, flags=re.M))
-    threads = {rule: int(t) for rule, t in threads.items()}
+    # (Snakemake prints a job's threads only when they are more than one.)
+    threads = {rule: int(t) for rule, t in re.findall(r"^rule (\w+):\n(?:    .*\n)*?    threads: (\d+)$", log, flags=re.M)}
     # Finished jobs stay in squeue for MinJobAge; sbatch's comment is rule_<rule>[_wildcards_...].
     jobs = run(["squeue", "-h", "--states=all", "-o", "%k|%C|%m|%T"]).stdout.splitlines()
     seen = set()
@@ -140,7 +140,7 @@ def test_every_job_ran_as_a_slurm_job_with_the_profiles_resources(runs):
         if rule not in profile["set-resources"]:
             continue  # a rule with its own resources
         assert job_state == "COMPLETED", job
-        assert int(job_cpus) == threads[rule], job  # the rule's own threads: the local run's numbers
+        assert int(job_cpus) == threads.get(rule, 1), job  # the rule's own threads: the local run's numbers
         assert job_mem == f"{profile['set-resources'][rule]['mem_mb']}M", job
         seen.add(rule)
     assert {"reference_features_shard", "reference_matches_shard", "sfm", "registration", "correspondences", "adapt",

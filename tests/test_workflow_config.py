@@ -130,9 +130,9 @@ def test_online_rounds_are_jobs_and_the_zero_shot_stream_needs_no_sift(tmp_path)
     r = snakemake(tmp_path, PROJECT / "config.yaml", "results/demo/online.csv")
     assert r.returncode == 0, r.stderr
     out = r.stdout + r.stderr
-    # 3 streams × 3 seeds × 4 rounds, each condition's update after each round.
-    assert out.count("rule online_adapt:") == 36 and out.count("rule online_labels:") == 36
-    assert out.count("rule online_localize:") == 45  # 4 rounds + after, per stream and seed
+    # 4 streams (online, online-steps, online-zero, online-oracle) × 3 seeds × 4 rounds, each condition's update after each round.
+    assert out.count("rule online_adapt:") == 48 and out.count("rule online_labels:") == 48
+    assert out.count("rule online_localize:") == 60  # 4 rounds + after, per stream and seed
     assert "wildcards: dataset=demo, stream=online-zero-seed2, round=4, condition=night" in out
     r = snakemake(tmp_path, PROJECT / "config.yaml", "results/demo/online/online-zero/rounds.csv")
     assert r.returncode == 0, r.stderr

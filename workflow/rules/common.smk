@@ -27,11 +27,32 @@ SPECS = {d: method_options.method_specs(config["training"], c["backbone"], METHO
 STATISTICS = {d: method_options.statistics_specs(config["training"], c["backbone"], METHODS, c["split"]["seed"]) for d, c in DATASETS.items()}
 
 
+# Every stream name a dataset may have (the wildcard's values; STREAMS below leaves out,
+# per dataset, the streams that read ground truth it lacks).
+STREAM_NAMES = {s for c in DATASETS.values() for s in resolve_streams(config["online"], METHODS, config["training"][c["backbone"]]["seed"])}
+
+
+wildcard_constraints:
+    dataset="|".join(DATASETS),
+    backbone="xfeat|d2net|disk|sift",
+    condition="[^/]+",
+    method="|".join(map(re.escape, METHODS)) or "no-method",
+    trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
+    sweep="|".join(SWEEPS),
+    shots=r"\d+",
+    part="reference|queries",
+    shard=r"\d+-of-\d+",
+    stream="|".join(sorted(map(re.escape, STREAM_NAMES))) or "no-stream",
+    batch=r"round\d+|after",
+    round=r"\d+",
+    statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups})) or "no-statistics",
+
+
 def scored(dataset):
     """Whether every target condition has ground truth in the model's frame (a place mapped
     from scratch and not aligned to the world has none: load_colmap)."""
     c = DATASETS[dataset]
-    if c["type"] == "colmap" and place_model(dataset).endswith("/sfm/mapped"):
+    if c["type"] == "colmap" and unaligned_map(dataset):
         return False
     return all(ground_truth_expected(c["type"], c["root"], t) for t in c["target_conditions"])
 
@@ -46,6 +67,11 @@ def place_model(dataset):
     return f"results/{dataset}/sfm/aligned" if DATASETS[dataset].get("positions") else f"results/{dataset}/sfm/mapped"
 
 
+def unaligned_map(dataset):
+    """A place mapped from scratch and not aligned: its model is in its own frame and units."""
+    return place_model(dataset) == f"results/{dataset}/sfm/mapped"
+
+
 # Per dataset: the online streams at every seed (adaptloc.online.Stream); a given stream
 # order is checked against each dataset's split where one is written already.
 ONLINE = config["online"]
@@ -53,26 +79,10 @@ STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]
            for d, c in DATASETS.items()}
 for _d, _c in DATASETS.items():
     check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
-    if _c["type"] == "colmap" and place_model(_d).endswith("/sfm/mapped"):
+    if _c["type"] == "colmap" and unaligned_map(_d):
         logger.warning("%s is mapped in the reconstruction's own frame and units, not metres: pairs.depth_range and "
                        "online.agreement apply in those units and ground truth is not scored; give datasets.%s.positions "
                        "(a file of 'name x y z', or exif) to align it to the world", _d, _d)
-
-
-wildcard_constraints:
-    dataset="|".join(DATASETS),
-    backbone="xfeat|d2net|disk|sift",
-    condition="[^/]+",
-    method="|".join(map(re.escape, METHODS)) or "no-method",
-    trained="|".join(re.escape(m) for m, c in METHODS.items() if c["losses"]) or "no-trained-method",
-    sweep="|".join(SWEEPS),
-    shots=r"\d+",
-    part="reference|queries",
-    shard=r"\d+-of-\d+",
-    stream="|".join(sorted({re.escape(s) for streams in STREAMS.values() for s in streams})) or "no-stream",
-    batch=r"round\d+|after",
-    round=r"\d+",
-    statistics="|".join(sorted({re.escape(g) for groups in STATISTICS.values() for g in groups})) or "no-statistics",
 
 
 def dataset_params(wildcards):
@@ -82,7 +92,7 @@ def dataset_params(wildcards):
     params = dict(name=wildcards.dataset, type=c["type"], root=c["root"], target_conditions=c["target_conditions"])
     if c["type"] == "colmap":
         model = place_model(wildcards.dataset)
-        params |= dict(model=model, cameras=c["cameras"], metric=not model.endswith("/sfm/mapped"))
+        params |= dict(model=model, cameras=c["cameras"], metric=not unaligned_map(wildcards.dataset))
     return canonical(params)
 
 
@@ -99,7 +109,7 @@ def maps_itself(dataset):
 
 
 def mapping_options(*keys):
-    """The mapping options one rule reads (only those: changing another reruns nothing of it)."""
+    """The mapping options a stage reads (only those: changing another reruns nothing of it)."""
     return canonical({k: config["mapping"][k] for k in keys})
 
 
