@@ -68,7 +68,9 @@ def paired(correct: np.ndarray, correct_baseline: np.ndarray, samples: int = BOO
     boot = 100.0 * _two_level_bootstrap(diff, samples, seed)
     low, high = np.percentile(boot, [2.5, 97.5])
     gained, lost = int((per_query > 0).sum()), int((per_query < 0).sum())
-    return Paired(recall=100.0 * a.mean(), recall_baseline=100.0 * b.mean(), difference=100.0 * per_query.mean(),
+    # The mean of the per-query means, from integer counts: no rounding residue (a tie prints +0.0, not -0.0).
+    difference = 100.0 * float(a.sum() - b.sum()) / a.size
+    return Paired(recall=100.0 * a.mean(), recall_baseline=100.0 * b.mean(), difference=difference,
                   ci_low=float(low), ci_high=float(high), gained=gained, lost=lost, p_value=sign_test(gained, lost))
 
 
