@@ -86,6 +86,30 @@ def test_a_pose_the_matches_support_throughout_is_accepted():
     assert ia > 150 and ib > 150 and dt < 0.25 and dr < 2.0 and ft < 0.25 and fr < 2.0
 
 
+def test_the_rule_in_a_scaled_model_with_its_agreement_scaled_decides_the_same():
+    """A model in its own units (adaptloc.scale): the scene and pose scaled by 0.01 and by
+    100, its units known to the map and the agreement's metres scaled alike, give the same
+    decision and inliers and the disagreements scaled (the poses are solved in metres:
+    pycolmap's refinement stops at absolute tolerances); the metres read unscaled in the
+    ×100 model reject the pose."""
+    pose, uv, index, rng = scene()
+    keypoints = uv + rng.normal(0, 2.0, uv.shape)
+    matches = {"ref.png": np.stack([np.arange(len(uv)), np.arange(len(uv))], 1)}
+
+    def rule(scale, metres=0.05):
+        scaled = MapIndex(index.point_ids, index.ids, scale * index.xyz, units_per_metre=scale)
+        return accept(CAMERA, Pose(pose.R, scale * pose.t), keypoints, matches, scaled, min_inliers=15, half_min_inliers=8,
+                      num_inliers=400, agreement=(metres * scale, 2.0), ransac_max_error=12.0, seed=0)
+
+    ok, _, numbers = rule(1.0)
+    assert ok
+    for scale in (0.01, 100.0):
+        ok_s, _, numbers_s = rule(scale)
+        assert ok_s and numbers_s[:2] == numbers[:2]
+        assert np.allclose([numbers_s[2], numbers_s[4]], [scale * numbers[2], scale * numbers[4]], rtol=1e-6)
+    assert not rule(100.0, metres=0.05 / 100.0)[0]
+
+
 def test_a_small_coincidental_consensus_is_rejected_by_the_halves():
     """20 correspondences consistent with the pose among 380 random ones: enough inliers
     for the first check, but each half holds ~10 of them, too few to find the pose again."""

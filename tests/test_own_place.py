@@ -254,6 +254,44 @@ def test_sacre_coeur_night_photo_is_localized_with_its_inliers_reported(sacre_co
     assert (sacre_coeur / "inliers.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_sacre_coeur_model_in_its_own_units_gives_the_same_pairs_and_poses_at_any_scale(sacre_coeur, tmp_path):
+    """The mapped (unaligned) model and its learned map scaled by 0.01 and by 100: with the
+    metres read from the model's scale (adaptloc.scale) the reference pairs are the same and
+    the night photo's pose the same but for the scale; read as metres, they are not."""
+    import pycolmap
+
+    from adaptloc.io.poses import read_poses
+    from adaptloc.scale import median_depth
+
+    root, localization = sacre_coeur.parent / "place", pipeline_options("localization")
+    got = {}
+    for scale in (1.0, 0.01, 100.0):
+        out = tmp_path / f"x{scale:g}"
+        for name in ("mapped", "xfeat"):
+            rec = read_model(sacre_coeur / name)
+            rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(), np.zeros(3)))
+            (out / name).mkdir(parents=True)
+            rec.write(str(out / name))
+        metres = dict(name="place", type="colmap", root=str(root), target_conditions=["night"], model=str(out / "mapped"),
+                      cameras={})
+        ds = metres | dict(metric=False, assumed_median_depth=10.0)
+        stages.reference_pairs(dataset=ds, options=pipeline_options("pairs"), output=out / "db.txt")
+        stages.reference_pairs(dataset=metres, options=pipeline_options("pairs"), output=out / "db-metres.txt")
+        stages.localize(dataset=ds, method="pretrained", split=sacre_coeur / "splits.csv", splits=["test"],
+                        features=sacre_coeur / "queries.h5", matches=sacre_coeur / "query-matches.h5",
+                        pairs=sacre_coeur / "queries.txt", db=sacre_coeur / "db.h5", model=out / "xfeat",
+                        options=localization, shard=None, poses=out / "poses.txt", log=out / "localization.h5")
+        got[scale] = dict(depth=median_depth(out / "mapped"), pairs=(out / "db.txt").read_text(),
+                          metres=(out / "db-metres.txt").read_text(), pose=read_poses(out / "poses.txt")["night.jpg"])
+    one = got[1.0]
+    for scale in (0.01, 100.0):
+        assert got[scale]["depth"] == pytest.approx(scale * one["depth"], rel=1e-9)
+        assert got[scale]["pairs"] == one["pairs"]
+        assert np.linalg.norm(got[scale]["pose"].center - scale * one["pose"].center) < 1e-6 * scale * one["depth"]
+        assert np.allclose(got[scale]["pose"].R, one["pose"].R, atol=1e-6)
+    assert got[100.0]["metres"] != one["metres"]  # depth_range read as metres picks other pairs
+
+
 def test_maupertuis_model_is_used_unchanged_and_its_map_triangulated(tmp_path):
     data = shared_data("maupertuis_colmap")
     root = link_place(tmp_path, data / "images", model=data / "reconstruction")

@@ -19,16 +19,19 @@ class MapIndex:
     point_ids: dict[str, np.ndarray]
     ids: np.ndarray = field(repr=False)
     xyz: np.ndarray = field(repr=False)
+    # The model's units in one metre (adaptloc.scale): poses are solved in metres, since
+    # pycolmap's refinement stops at absolute tolerances, and returned in the model's units.
+    units_per_metre: float = 1.0
 
     @classmethod
-    def from_reconstruction(cls, rec) -> "MapIndex":
+    def from_reconstruction(cls, rec, units_per_metre: float = 1.0) -> "MapIndex":
         point_ids = {}
         for image in rec.images.values():
             ids = np.array([p.point3D_id if p.has_point3D() else -1 for p in image.points2D], dtype=np.int64)
             point_ids[image.name] = ids
         ids = np.array(sorted(rec.points3D), dtype=np.int64)
         xyz = np.stack([rec.points3D[int(i)].xyz for i in ids]) if len(ids) else np.zeros((0, 3))
-        return cls(point_ids, ids, xyz)
+        return cls(point_ids, ids, xyz, units_per_metre)
 
     def observing(self) -> dict[str, np.ndarray]:
         """Per reference image, the indices of its keypoints that observe a map point: the
@@ -100,6 +103,9 @@ def estimate_pose_from(camera: Camera, keypoints: np.ndarray, kp_idx: np.ndarray
         return empty
     points2D = keypoints[kp_idx].astype(np.float64) + 0.5  # COLMAP: top-left pixel centre at 0.5
     points3D = index.xyz[index.rows(pids)]
+    unit = index.units_per_metre
+    if unit != 1.0:
+        points3D = points3D / unit
     options = pycolmap.AbsolutePoseEstimationOptions()
     options.ransac.max_error = ransac_max_error
     options.ransac.random_seed = seed
@@ -109,7 +115,7 @@ def estimate_pose_from(camera: Camera, keypoints: np.ndarray, kp_idx: np.ndarray
     if result is None:
         return empty
     cfw = result["cam_from_world"]
-    pose = Pose(cfw.rotation.matrix(), cfw.translation)
+    pose = Pose(cfw.rotation.matrix(), cfw.translation * unit if unit != 1.0 else cfw.translation)
     mask = np.asarray(result["inlier_mask"], dtype=bool)
     return PoseEstimate(pose, int(result["num_inliers"]), len(kp_idx), kp_idx, pids, mask)
 
@@ -195,14 +201,14 @@ def write_query_record(f, name: str, record: dict) -> None:
 
 def run_localization(dataset, test_names: list[str], pairs: dict[str, list[str]], features_path, matches_path,
                      db_features_path, model_path, options: dict, poses_path, log_path, attrs: dict) -> list[QueryResult]:
-    """Localize the test queries against the fixed map; write the submission file and
-    the per-query log."""
+    """Localize the test queries against the fixed map (in the dataset's units:
+    `dataset.units_per_metre`); write the submission file and the per-query log."""
     import pycolmap
 
     from . import logger
     from .io.poses import write_poses
 
-    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model_path)))
+    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model_path)), dataset.units_per_metre)
     views = [dataset.view(n) for n in test_names]
     missing = [v.name for v in views if v.camera is None]
     if missing:

@@ -231,7 +231,7 @@ def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: 
     from .io.h5 import open_h5, read_features, read_matches
     from .io.poses import read_poses
 
-    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model)))
+    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model)), dataset.units_per_metre)
     estimates = read_poses(poses)
     truth_known = dataset.has_ground_truth(condition)
     out = []

@@ -74,12 +74,14 @@ def register_images(
     refine_with_gt: bool,
     ransac_max_error: float,
     learned: LearnedCheck | None,
+    units_per_metre: float = 1.0,
 ) -> list[Registration]:
-    """Localize each view with SIFT against the SIFT model, apply the inlier filter and,
-    with `learned`, the learned-feature check (`learned_support` >= min_inliers)."""
+    """Localize each view with SIFT against the SIFT model (in its units: `units_per_metre`,
+    adaptloc.scale), apply the inlier filter and, with `learned`, the learned-feature check
+    (`learned_support` >= min_inliers)."""
     import pycolmap
 
-    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model_path)))
+    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model_path)), units_per_metre)
     check = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(learned.model_path))) if learned else None
     results = []
     with contextlib.ExitStack() as stack:

@@ -81,10 +81,14 @@ def reference_features(*, dataset: dict, backbone: str, options: dict, device: s
 
 
 def reference_pairs(*, dataset: dict, options: dict, output: Path) -> Path:
-    """Covisible reference pairs from the known poses."""
+    """Covisible reference pairs from the known poses (`depth_range` in metres, read from
+    the model's scale where it is not in metres: adaptloc.scale)."""
     from .pairs import pairs_from_poses
+    from .scale import in_model_units
 
-    return write_pairs(pairs_from_poses(load_dataset(**dataset).references, **options), output)
+    ds = load_dataset(**dataset)
+    options = dict(options) | dict(depth_range=in_model_units(options["depth_range"], ds.units_per_metre))
+    return write_pairs(pairs_from_poses(ds.references, **options), output)
 
 
 def reference_matches(*, features: Path, pairs: Path, backbone: str, min_similarity: float, device: str, threads: int,
@@ -274,6 +278,7 @@ def registration(*, dataset: dict, condition: str, split: Path, features: Path, 
         min_inliers=options["min_inliers"], refine_with_gt=options["refine_with_gt"],
         ransac_max_error=options["ransac_max_error"],
         learned=LearnedCheck(learned_features, learned_matches, learned_model, learned_pairs) if options["verify"] else None,
+        units_per_metre=ds.units_per_metre,
     )
     return write_registrations(results, output, attrs=dict(dataset=ds.name, condition=condition, options=options))
 
@@ -554,17 +559,20 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
                   num_pairs: int, ransac_max_error: float, options: dict, acceptance: Path, correspondences: Path) -> Path:
     """The acceptance rule on one round's queries of `condition` (acceptance CSV) and the
     pseudo-label correspondences of the accepted ones (the few-shot correspondences' file
-    layout, each image's role as its split)."""
+    layout, each image's role as its split). The agreement's metres are read from the
+    model's scale where it is not in metres (adaptloc.scale)."""
     from .correspondences import build_correspondences, write_correspondences
     from .online import accept_round, label_targets, write_acceptance
     from .pairs import pairs_by_query
+    from .scale import in_model_units
     from .vocabulary import read_vocabulary
 
     ds = load_dataset(**dataset)
     names = _batch_names(dataset, split, stream, f"round{round}")[condition]
     rows = accept_round(ds, names, condition, round, pairs_by_query(read_pairs(pairs), num_pairs), features, matches, poses,
                         localization, model, min_inliers=stream["min_inliers"], half_min_inliers=stream["half_min_inliers"],
-                        agreement=tuple(stream["agreement"]), ransac_max_error=ransac_max_error, mode=stream["accept"],
+                        agreement=(in_model_units(stream["agreement"][:1], ds.units_per_metre)[0], stream["agreement"][1]),
+                        ransac_max_error=ransac_max_error, mode=stream["accept"],
                         # Streams from a few-shot method validate on its validation images: every accepted image trains.
                         pseudo_validation=stream["pseudo_validation"] if stream["validation"] == "pseudo" else 0.0,
                         seed=stream["order_seed"])

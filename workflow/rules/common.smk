@@ -81,8 +81,9 @@ for _d, _c in DATASETS.items():
     check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
     if _c["type"] == "colmap" and unaligned_map(_d):
         logger.warning("%s is mapped in the reconstruction's own frame and units, not metres: pairs.depth_range and "
-                       "online.agreement apply in those units and ground truth is not scored; give datasets.%s.positions "
-                       "(a file of 'name x y z', or exif) to align it to the world", _d, _d)
+                       "online.agreement are read from its scale (its median depth taken as mapping.unaligned_median_depth "
+                       "= %g m) and ground truth is not scored; give datasets.%s.positions (a file of 'name x y z', or "
+                       "exif) to align it to the world", _d, config["mapping"]["unaligned_median_depth"], _d)
 
 
 def dataset_params(wildcards):
@@ -93,6 +94,8 @@ def dataset_params(wildcards):
     if c["type"] == "colmap":
         model = place_model(wildcards.dataset)
         params |= dict(model=model, cameras=c["cameras"], metric=not unaligned_map(wildcards.dataset))
+        if unaligned_map(wildcards.dataset):  # its metres are read from its scale (adaptloc.scale)
+            params["assumed_median_depth"] = config["mapping"]["unaligned_median_depth"]
     return canonical(params)
 
 
@@ -137,7 +140,9 @@ def reference_features_dataset(w):
 
 def unposed_dataset_params(w):
     """The dataset before mapping: reference images with intrinsics from the config or EXIF."""
-    return canonical(dataset_params(w) | dict(model=None, metric=False))
+    params = dataset_params(w) | dict(model=None, metric=False)
+    params.pop("assumed_median_depth", None)  # no model, no scale: changing it reruns nothing before mapping
+    return canonical(params)
 
 
 def dataset_files(wildcards):

@@ -199,6 +199,15 @@ properties:
           they stay as given, as the queries of the same folders keep them)
         type: boolean
         default: false
+      unaligned_median_depth:
+        description: >-
+          metres taken for the median camera-to-point depth of a mapped place's references where it is not
+          aligned (no datasets.*.positions): the settings in metres (pairs.depth_range, online.agreement) are
+          applied relative to the model's own scale through it, so the model's arbitrary scale changes nothing
+          (adaptloc.scale); a street-level place's median depth is ~10 m
+        type: number
+        exclusiveMinimum: 0
+        default: 10.0
       seed: {description: RANSAC and mapping seed, type: integer, minimum: 0, default: 0}
   vocabulary:
     type: object

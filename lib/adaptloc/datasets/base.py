@@ -58,6 +58,9 @@ class Dataset:
     # Too few target images for the few-shot split: they all become test queries, so the
     # pretrained network still localizes them, and adaptation stops (check_enough_kept).
     small_split_is_test: bool = False
+    # The model's units in one metre: 1 for a model in metres; for a place mapped and not
+    # aligned, where settings in metres are read from its scale (adaptloc.scale).
+    units_per_metre: float = 1.0
 
     def __post_init__(self):
         self.check_submission_names()

@@ -22,6 +22,7 @@ from .. import logger
 from ..camera import Camera
 from ..io.colmap import camera_from_pycolmap, has_model, read_registered_images
 from ..io.images import image_size
+from ..scale import units_per_metre
 from .base import IMAGE_SUFFIXES, Dataset, DatasetError, View, first_names
 from .ground_truth import attach_ground_truth
 
@@ -105,13 +106,15 @@ def read_model_views(root: Path, model: Path, strict: bool, images: list[str]) -
 
 
 def load_colmap(root: Path, name: str = "place", target_conditions: list[str] | None = None, model: str | None = None,
-                cameras: dict[str, str] | None = None, metric: bool = True) -> Dataset:
+                cameras: dict[str, str] | None = None, metric: bool = True,
+                assumed_median_depth: float | None = None) -> Dataset:
     """A place as a Dataset. `model`: the COLMAP model giving the references' poses and
     intrinsics (the user's reference_model/, the mapped one or the mapped one aligned to
     the world); None: references without poses, with intrinsics from the config or EXIF
     (what mapping starts from). `metric`: the model is in the world's frame and metres, as
     `ground_truth/` is; a mapped model that is not (its own frame and scale) gets no ground
-    truth, which could only be scored in another frame."""
+    truth, which could only be scored in another frame, and its metres are read from its
+    scale, its median depth taken as `assumed_median_depth` metres (adaptloc.scale)."""
     root = Path(root)
     cameras = dict(cameras or {})
     if not (root / REFERENCE).is_dir():
@@ -146,6 +149,10 @@ def load_colmap(root: Path, name: str = "place", target_conditions: list[str] | 
                       target_conditions=target_conditions, submission_under_condition=True, camera_sources=sources,
                       small_split_is_test=True)
     if not metric:
+        if model is not None:
+            if assumed_median_depth is None:
+                raise ValueError(f"{model}: a model not in metres needs assumed_median_depth (metres) to read its scale")
+            dataset.units_per_metre = units_per_metre(model, assumed_median_depth)
         unscored = sorted(p.name for p in (root / "ground_truth").glob("*.txt")) if (root / "ground_truth").is_dir() else []
         if unscored:
             logger.warning("%s: ground truth %s not scored: the mapped model is in the reconstruction's own frame and scale, "
