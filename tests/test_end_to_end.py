@@ -197,9 +197,9 @@ def test_online_streams_score_on_arrival_and_rerun_from_the_round_an_option_chan
         assert list(rounds["round"]) == [1, 2] and list(rounds.queries) == [2, 1]
         assert (rounds.accepted <= rounds.localized).all()
         # A round that accepted nothing trained nothing (and says why); the control trains every round.
-        trained = rounds.update == "trained"
+        trained = rounds["update"] == "trained"  # (rounds.update is DataFrame.update)
         assert (~trained | (rounds.accepted > 0)).all() if stream != "online-steps" else trained.all(), rounds
-        assert rounds.update[~trained].str.startswith("none: ").all(), rounds
+        assert rounds["update"][~trained].str.startswith("none: ").all(), rounds
         poses = (results / "online" / stream / "poses.txt").read_text().split("\n")
         assert len([line for line in poses if line]) <= 3
     assert (pd.read_csv(results / "online" / "online-steps" / "rounds.csv").accepted == 0).all()
