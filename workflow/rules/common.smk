@@ -105,7 +105,6 @@ def positions_file(w):
     return [positions] if positions and positions != "exif" else []
 
 
-
 def maps_itself(dataset):
     """A colmap dataset without a model of its own: the mapping rule gives its poses."""
     return DATASETS[dataset]["type"] == "colmap" and place_model(dataset).startswith("results/")
