@@ -66,9 +66,9 @@ def _degrees(dms) -> float:
 def align_model(model: Path, positions: dict[str, np.ndarray], output: Path, report: Path, *, max_error: float,
                 source: str) -> Path:
     """Write `model` transformed by the similarity to `positions` (by the model's image
-    names) into `output`, and each position's residual to `report` (CSV). Needs at least 3 registered images with positions, not all on a line;
-    refused when fewer than half of them lie within `max_error` metres of the aligned
-    cameras (the worst are named)."""
+    names) into `output`, and each position's residual to `report` (CSV). Needs at least
+    3 registered images with positions, not all on a line; refused when fewer than half of
+    them lie within `max_error` metres of the aligned cameras (the worst are named)."""
     import pandas as pd
     import pycolmap
 
