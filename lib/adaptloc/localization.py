@@ -102,10 +102,7 @@ def estimate_pose_from(camera: Camera, keypoints: np.ndarray, kp_idx: np.ndarray
     if len(kp_idx) < 4:
         return empty
     points2D = keypoints[kp_idx].astype(np.float64) + 0.5  # COLMAP: top-left pixel centre at 0.5
-    points3D = index.xyz[index.rows(pids)]
-    unit = index.units_per_metre
-    if unit != 1.0:
-        points3D = points3D / unit
+    points3D = index.xyz[index.rows(pids)] / index.units_per_metre  # in metres (/ 1.0 is exact: a metric map's bits)
     options = pycolmap.AbsolutePoseEstimationOptions()
     options.ransac.max_error = ransac_max_error
     options.ransac.random_seed = seed
@@ -115,7 +112,7 @@ def estimate_pose_from(camera: Camera, keypoints: np.ndarray, kp_idx: np.ndarray
     if result is None:
         return empty
     cfw = result["cam_from_world"]
-    pose = Pose(cfw.rotation.matrix(), cfw.translation * unit if unit != 1.0 else cfw.translation)
+    pose = Pose(cfw.rotation.matrix(), cfw.translation * index.units_per_metre)
     mask = np.asarray(result["inlier_mask"], dtype=bool)
     return PoseEstimate(pose, int(result["num_inliers"]), len(kp_idx), kp_idx, pids, mask)
 

@@ -222,7 +222,9 @@ def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: 
                  agreement: tuple[float, float], ransac_max_error: float, pseudo_validation: float, seed: int,
                  mode: str = "rule") -> list[Acceptance]:
     """The acceptance rule applied to one round's queries of `condition` (`mode`: the
-    stream's `accept`; the rule's numbers are logged whatever it is)."""
+    stream's `accept`; the rule's numbers are logged whatever it is). `agreement` is in
+    metres and degrees, its metres read in the dataset's units (`units_per_metre`: a model
+    not in metres, adaptloc.scale), as the map's poses are."""
     if mode not in ACCEPT_MODES:
         raise StreamError(f"accept must be one of {ACCEPT_MODES}, got {mode!r}")
     import pycolmap
@@ -232,6 +234,7 @@ def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: 
     from .io.poses import read_poses
 
     index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(model)), dataset.units_per_metre)
+    agreement = (agreement[0] * dataset.units_per_metre, agreement[1])
     estimates = read_poses(poses)
     truth_known = dataset.has_ground_truth(condition)
     out = []

@@ -49,8 +49,3 @@ def units_per_metre(model: Path, assumed_median_depth: float) -> float:
                 "so settings in metres apply as %.4g units a metre; align it (datasets.*.positions) to use metres",
                 model, depth, assumed_median_depth, depth / assumed_median_depth)
     return depth / assumed_median_depth
-
-
-def in_model_units(metres, per_metre: float) -> tuple[float, ...]:
-    """Lengths in metres as the model's units (unchanged in a metric model, `per_metre` 1)."""
-    return tuple(float(m) * per_metre for m in metres)

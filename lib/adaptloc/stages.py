@@ -84,10 +84,9 @@ def reference_pairs(*, dataset: dict, options: dict, output: Path) -> Path:
     """Covisible reference pairs from the known poses (`depth_range` in metres, read from
     the model's scale where it is not in metres: adaptloc.scale)."""
     from .pairs import pairs_from_poses
-    from .scale import in_model_units
 
     ds = load_dataset(**dataset)
-    options = dict(options) | dict(depth_range=in_model_units(options["depth_range"], ds.units_per_metre))
+    options = dict(options) | dict(depth_range=[d * ds.units_per_metre for d in options["depth_range"]])
     return write_pairs(pairs_from_poses(ds.references, **options), output)
 
 
@@ -559,20 +558,17 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
                   num_pairs: int, ransac_max_error: float, options: dict, acceptance: Path, correspondences: Path) -> Path:
     """The acceptance rule on one round's queries of `condition` (acceptance CSV) and the
     pseudo-label correspondences of the accepted ones (the few-shot correspondences' file
-    layout, each image's role as its split). The agreement's metres are read from the
-    model's scale where it is not in metres (adaptloc.scale)."""
+    layout, each image's role as its split)."""
     from .correspondences import build_correspondences, write_correspondences
     from .online import accept_round, label_targets, write_acceptance
     from .pairs import pairs_by_query
-    from .scale import in_model_units
     from .vocabulary import read_vocabulary
 
     ds = load_dataset(**dataset)
     names = _batch_names(dataset, split, stream, f"round{round}")[condition]
     rows = accept_round(ds, names, condition, round, pairs_by_query(read_pairs(pairs), num_pairs), features, matches, poses,
                         localization, model, min_inliers=stream["min_inliers"], half_min_inliers=stream["half_min_inliers"],
-                        agreement=(in_model_units(stream["agreement"][:1], ds.units_per_metre)[0], stream["agreement"][1]),
-                        ransac_max_error=ransac_max_error, mode=stream["accept"],
+                        agreement=tuple(stream["agreement"]), ransac_max_error=ransac_max_error, mode=stream["accept"],
                         # Streams from a few-shot method validate on its validation images: every accepted image trains.
                         pseudo_validation=stream["pseudo_validation"] if stream["validation"] == "pseudo" else 0.0,
                         seed=stream["order_seed"])

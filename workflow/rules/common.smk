@@ -52,7 +52,7 @@ def scored(dataset):
     """Whether every target condition has ground truth in the model's frame (a place mapped
     from scratch and not aligned to the world has none: load_colmap)."""
     c = DATASETS[dataset]
-    if c["type"] == "colmap" and unaligned_map(dataset):
+    if unaligned_map(dataset):
         return False
     return all(ground_truth_expected(c["type"], c["root"], t) for t in c["target_conditions"])
 
@@ -69,7 +69,7 @@ def place_model(dataset):
 
 def unaligned_map(dataset):
     """A place mapped from scratch and not aligned: its model is in its own frame and units."""
-    return place_model(dataset) == f"results/{dataset}/sfm/mapped"
+    return DATASETS[dataset]["type"] == "colmap" and place_model(dataset) == f"results/{dataset}/sfm/mapped"
 
 
 # Per dataset: the online streams at every seed (adaptloc.online.Stream); a given stream
@@ -79,7 +79,7 @@ STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]
            for d, c in DATASETS.items()}
 for _d, _c in DATASETS.items():
     check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
-    if _c["type"] == "colmap" and unaligned_map(_d):
+    if unaligned_map(_d):
         logger.warning("%s is mapped in the reconstruction's own frame and units, not metres: pairs.depth_range and "
                        "online.agreement are read from its scale (its median depth taken as mapping.unaligned_median_depth "
                        "= %g m) and ground truth is not scored; give datasets.%s.positions (a file of 'name x y z', or "

@@ -585,7 +585,8 @@ $defs:
           (type colmap, mapped from scratch) where the reference photos were taken, to align the mapped
           model to the world's frame and metres: a file of 'name x y z' lines (metres; names as under
           reference/), or exif for the photos' GPS. Null: the model stays in the reconstruction's own frame
-          and scale, so metric settings and ground truth cannot be used on it (docs/design.md)
+          and scale: settings in metres are read from its scale (mapping.unaligned_median_depth) and ground
+          truth is not scored (docs/design.md)
         type: [string, "null"]
         default: null
       synthetic:
