@@ -1,9 +1,10 @@
 """Variants of the query matching on a dataset's existing features, each measured by the
 pipeline's own stages (`adaptloc.stages`: query matches, localization, evaluation) into a
 temporary folder: the matcher (`mnn` | `lightglue`, DISK only), matching only the reference
-keypoints that observe a map point (`map_keypoints_only`) and the number of retrieved
-pairs per query. Reports matching time, 2D–2D matches, 2D–3D correspondences, inliers,
-localization time and night recall per method.
+keypoints that observe a map point (`map_keypoints_only`), the query's keypoint budget
+(`query_max_keypoints`) and the number of retrieved pairs per query. Reports matching
+time, 2D–2D matches, 2D–3D correspondences, inliers, localization time and night recall
+per method.
 
 Only a reference keypoint with a 3D point can give a 2D–3D correspondence, but mutual
 nearest neighbours over fewer candidates is not the same relation: a query keypoint
@@ -14,6 +15,7 @@ are for the end.
     python benchmarks/query_matching.py --split val                       # results/demo, map keypoints or not
     python benchmarks/query_matching.py --dataset demo_disk --split test --matchers mnn lightglue \\
         --settings all --num-pairs 5 --configfile experiments/disk.yaml
+    python benchmarks/query_matching.py --dataset dev --split test --settings all --query-max-keypoints all 2048
 
 Rows accumulate in benchmarks/query_matching_{dataset}_{split}.{csv,md} (a row measured
 again replaces the old one).
@@ -41,7 +43,7 @@ from adaptloc.sweeps import normalize_methods, sweep_methods
 HERE = Path(__file__).resolve().parent
 PROJECT = HERE.parent
 THREADS = 2
-KEY = ["method", "split", "matcher", "map_keypoints_only", "num_pairs"]
+KEY = ["method", "split", "matcher", "map_keypoints_only", "query_max_keypoints", "num_pairs"]
 
 
 def localization_counts(log: Path) -> dict:
@@ -54,7 +56,8 @@ def localization_counts(log: Path) -> dict:
     return out
 
 
-def measure(config: dict, name: str, method: str, split: str, matcher: str, restrict: bool, num_pairs: int, tmp: Path) -> dict:
+def measure(config: dict, name: str, method: str, split: str, matcher: str, restrict: bool, budget: int | None, num_pairs: int,
+            tmp: Path) -> dict:
     c = config["datasets"][name]
     results = PROJECT / "results" / name
     backbone = c.get("backbone", "xfeat")
@@ -66,13 +69,13 @@ def measure(config: dict, name: str, method: str, split: str, matcher: str, rest
     features = results / "features" / (f"{method}-{queries}.h5" if trained else "pretrained-queries.h5")  # pretrained: every query
     db, model = results / "features" / f"{backbone}-db.h5", results / "sfm" / backbone
     pairs, split_file = results / "pairs" / "queries.txt", results / "splits.csv"
-    tag = f"{method}-{split}-{matcher}-{'map' if restrict else 'all'}-{num_pairs}"
+    tag = f"{method}-{split}-{matcher}-{'map' if restrict else 'all'}-{budget or 'all'}-{num_pairs}"
     localization = dict(config["localization"], num_pairs=num_pairs)
     start = time.perf_counter()
     stages.query_matches(queries=features, db=db, model=model, pairs=pairs, split=split_file, splits=[role],
                          num_pairs=num_pairs, min_similarity=config["matching"]["min_similarity"],
-                         map_keypoints_only=restrict, device="cpu", method=method, matcher=matcher, threads=THREADS,
-                         shard=None, output=tmp / f"{tag}.h5")
+                         map_keypoints_only=restrict, max_keypoints=budget, device="cpu", method=method, matcher=matcher,
+                         threads=THREADS, shard=None, output=tmp / f"{tag}.h5")
     seconds = time.perf_counter() - start
     stages.localize(dataset=dataset, method=method, split=split_file, splits=[role], features=features,
                     matches=tmp / f"{tag}.h5", pairs=pairs, db=db, model=model, options=localization, shard=None,
@@ -82,7 +85,8 @@ def measure(config: dict, name: str, method: str, split: str, matcher: str, rest
     recall = pd.read_csv(tmp / f"{tag}.csv")
     night = recall[recall.condition != "day"].sort_values("threshold_m")
     day = recall[recall.condition == "day"].sort_values("threshold_m")  # the test split's day queries (none in val)
-    return dict(method=method, split=split, matcher=matcher, map_keypoints_only=restrict, num_pairs=num_pairs,
+    return dict(method=method, split=split, matcher=matcher, map_keypoints_only=restrict, query_max_keypoints=budget or "all",
+                num_pairs=num_pairs,
                 matching_s=round(seconds, 1), **{k: round(v, 1) for k, v in localization_counts(tmp / f"{tag}-log.h5").items()},
                 **{f"night_{r.threshold_m:g}m": r.recall for r in night.itertuples()},
                 **{f"day_{r.threshold_m:g}m": r.recall for r in day.itertuples()})
@@ -97,22 +101,31 @@ def main():
     parser.add_argument("--matchers", nargs="*", choices=["mnn", "lightglue"], default=["mnn"])
     parser.add_argument("--settings", nargs="*", choices=["all", "map"], default=["all", "map"],
                         help="all: every reference keypoint (hloc); map: those that observe a map point")
+    parser.add_argument("--query-max-keypoints", nargs="*", default=None,
+                        help="query keypoint budgets, 'all' or a number (default: matching.query_max_keypoints)")
     parser.add_argument("--num-pairs", type=int, help="retrieved pairs per query (default: localization.num_pairs)")
     args = parser.parse_args()
     torch.set_num_threads(THREADS)
     config = load_config(CONFIG, *args.configfile)
     num_pairs = args.num_pairs or config["localization"]["num_pairs"]
+    budgets = ([None if b == "all" else int(b) for b in args.query_max_keypoints] if args.query_max_keypoints
+               else [config["matching"]["query_max_keypoints"]])
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for method in args.methods:
             for matcher in args.matchers:
                 for restrict in [s == "map" for s in args.settings]:
-                    rows.append(measure(config, args.dataset, method, args.split, matcher, restrict, num_pairs, Path(tmp)))
-                    print(rows[-1], flush=True)
+                    for budget in budgets:
+                        rows.append(measure(config, args.dataset, method, args.split, matcher, restrict, budget, num_pairs, Path(tmp)))
+                        print(rows[-1], flush=True)
     table = pd.DataFrame(rows)
     out = HERE / f"query_matching_{args.dataset}_{args.split}.md"
     if out.with_suffix(".csv").exists():  # a later call adds its rows (e.g. more methods or seeds)
         old = pd.read_csv(out.with_suffix(".csv"))
+        if "query_max_keypoints" not in old:  # rows measured before the budget existed: every keypoint
+            old.insert(KEY.index("query_max_keypoints"), "query_max_keypoints", "all")
+        old["query_max_keypoints"] = old["query_max_keypoints"].astype(str)
+        table = table.astype({"query_max_keypoints": str})
         table = pd.concat([old, table]).drop_duplicates(KEY, keep="last")
     table.to_csv(out.with_suffix(".csv"), index=False)
     out.write_text(f"# Query matching variants ({args.split} queries of {args.dataset})\n\n"

@@ -203,8 +203,8 @@ def sacre_coeur(tmp_path_factory):
     localization = pipeline_options("localization")
     stages.query_matches(queries=out / "queries.h5", db=out / "db.h5", model=out / "xfeat", pairs=out / "queries.txt",
                          split=out / "splits.csv", splits=["test"], num_pairs=localization["num_pairs"], min_similarity=None,
-                         map_keypoints_only=False, device="cpu", method="pretrained", matcher="mnn", threads=2, shard=None,
-                         output=out / "query-matches.h5")
+                         map_keypoints_only=False, max_keypoints=None, device="cpu", method="pretrained", matcher="mnn",
+                         threads=2, shard=None, output=out / "query-matches.h5")
     stages.localize(dataset=ds, method="pretrained", split=out / "splits.csv", splits=["test"], features=out / "queries.h5",
                     matches=out / "query-matches.h5", pairs=out / "queries.txt", db=out / "db.h5", model=out / "xfeat",
                     options=localization, shard=None, poses=out / "poses.txt", log=out / "localization.h5")

@@ -207,3 +207,36 @@ def test_matching_onto_map_keypoints_only(world, tmp_path):
                        features_path1=d / "features.h5", candidates1={ref: np.zeros(0, np.int64)})
         with h5py.File(tmp_path / f"e-{method}.h5") as f:
             assert len(read_matches(f, query, ref)[0]) == 0
+
+
+def test_matching_from_the_query_keypoint_budget(world, tmp_path):
+    """matching.query_max_keypoints: only the query's k strongest keypoints are matched (with
+    every reference keypoint, or the map's only), by the same rule, indices into the full lists."""
+    import torch
+
+    from adaptloc.io.h5 import open_h5, read_features
+    from adaptloc.localization import map_keypoints
+    from adaptloc.matching import mutual_nearest_neighbours, strongest_keypoints
+
+    d = world["dir"]
+    query, ref = world["targets"][0].name, world["refs"][0]
+    with open_h5(d / "queries.h5") as fq, open_h5(d / "features.h5") as fr:
+        q, r = read_features(fq, query), read_features(fr, ref).descriptors
+    k = len(q.keypoints) // 2
+    keep = strongest_keypoints(q.scores, k)
+    observing = map_keypoints(d / "sfm")
+    for candidates, columns in ((None, np.arange(len(r))), (observing, observing[ref])):
+        out = tmp_path / f"m-{candidates is None}.h5"
+        match_features(d / "queries.h5", [(query, ref)], out, features_path1=d / "features.h5", candidates1=candidates,
+                       max_keypoints0=k)
+        with h5py.File(out) as f:
+            m0, _ = read_matches(f, query, ref)
+        expected, _ = mutual_nearest_neighbours(torch.from_numpy(q.descriptors[keep]), torch.from_numpy(r[columns]))
+        rows = np.flatnonzero(expected.numpy() >= 0)
+        assert len(rows) > 50 and np.array_equal(m0, np.stack([keep[rows], columns[expected.numpy()[rows]]], 1))
+    # A budget at or above the query's keypoints is every keypoint: the same bytes as no budget.
+    match_features(d / "queries.h5", [(query, ref)], tmp_path / "all.h5", features_path1=d / "features.h5")
+    match_features(d / "queries.h5", [(query, ref)], tmp_path / "big.h5", features_path1=d / "features.h5",
+                   max_keypoints0=len(q.keypoints))
+    with h5py.File(tmp_path / "all.h5") as a, h5py.File(tmp_path / "big.h5") as b:
+        assert np.array_equal(read_matches(a, query, ref)[0], read_matches(b, query, ref)[0])

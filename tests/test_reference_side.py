@@ -51,6 +51,34 @@ def test_mutual_nearest_neighbours_is_symmetric():
     assert (strict >= 0).sum() < (m0 >= 0).sum() and torch.all(s0[strict >= 0] >= 0.99)
 
 
+def test_mutual_nearest_neighbours_on_ties():
+    """Descriptors whose products are exact (four entries of ±1/2, norm 1): full of ties,
+    the same in every chunk. Row i and column j match when j is i's first nearest column
+    and i is the first of the rows that chose j and reach its maximum; a duplicated
+    descriptor on either side leaves the second copy unmatched."""
+    rng = np.random.default_rng(5)
+
+    def unit(n):
+        x = np.zeros((n, 16), np.float32)
+        for row in x:
+            row[rng.choice(16, 4, replace=False)] = rng.choice([-0.5, 0.5], 4)
+        return torch.from_numpy(x)
+
+    a, b = unit(60), unit(40)
+    sim = (a @ b.T).numpy()
+    nn0 = sim.argmax(1)
+    reaches = sim[np.arange(60), nn0] == sim.max(0)[nn0]
+    first = {j: i for i, j in reversed(list(enumerate(nn0))) if reaches[i]}
+    expected = np.array([j if reaches[i] and first[j] == i else -1 for i, j in enumerate(nn0)])
+    for chunk in (7, 1024):
+        assert np.array_equal(mutual_nearest_neighbours(a, b, chunk=chunk)[0].numpy(), expected)
+    distinct = torch.unique(a, dim=0)
+    m0, _ = mutual_nearest_neighbours(torch.cat([distinct, distinct[:5]]), distinct, chunk=7)
+    assert torch.equal(m0[: len(distinct)], torch.arange(len(distinct))) and (m0[len(distinct) :] == -1).all()
+    m0, _ = mutual_nearest_neighbours(distinct, torch.cat([distinct, distinct[:5]]), chunk=7)
+    assert torch.equal(m0, torch.arange(len(distinct)))
+
+
 def test_row_max_is_torch_max_bitwise_ties_and_partial_blocks_included():
     """row_max must give torch.max's values and columns exactly, or matches change: the
     first column of a tied maximum, a row of -inf (every candidate masked), a last partial

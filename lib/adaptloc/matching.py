@@ -3,6 +3,7 @@ for DISK's, and COLMAP's SIFT rule (angle distance, ratio test, cross check) for
 registration model."""
 from __future__ import annotations
 
+import math
 import re
 from collections import OrderedDict
 from pathlib import Path
@@ -31,42 +32,50 @@ def _scratch(rows: int, cols: int, dtype: torch.dtype, device: torch.device) -> 
     return _SCRATCH[key][: rows * cols].view(rows, cols)
 
 
-def row_top(x: torch.Tensor, y: torch.Tensor, k: int = 1, chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
-    """The k largest values (k = 1 or 2) of each row of x @ yᵀ and their columns (N×k each).
+def product_top2(x: torch.Tensor, y: torch.Tensor, chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
+    """The two largest values of each row of x @ yᵀ and their columns (N×2 each).
 
     x: N×D, y: M×D. Computed `chunk` rows at a time through one reused buffer: a fresh
     N×M similarity matrix costs more in page faults than its product (measured ≈ 3× the
     whole MNN at 4096², 2 cores), and a chunk stays in cache for its reduction.
     """
-    if k not in (1, 2):
-        raise ValueError(f"row_top gives the 1 or 2 nearest neighbours, not {k}")
     buf = _scratch(min(chunk, len(x)), len(y), x.dtype, x.device)
-    values = torch.empty(len(x), k, dtype=x.dtype, device=x.device)
-    indices = torch.empty(len(x), k, dtype=torch.long, device=x.device)
+    values = torch.empty(len(x), 2, dtype=x.dtype, device=x.device)
+    indices = torch.empty(len(x), 2, dtype=torch.long, device=x.device)
     for i in range(0, len(x), chunk):
         sim = torch.mm(x[i : i + chunk], y.T, out=buf[: len(x[i : i + chunk])])
-        if k == 1:
-            values[i : i + chunk, 0], indices[i : i + chunk, 0] = row_max(sim)
-        else:
-            values[i : i + chunk], indices[i : i + chunk] = row_top2(sim)
+        values[i : i + chunk], indices[i : i + chunk] = row_top2(sim)
     return values, indices
 
 
-def mutual_nearest_neighbours(desc0: torch.Tensor, desc1: torch.Tensor, min_similarity: float | None = None):
+def mutual_nearest_neighbours(desc0: torch.Tensor, desc1: torch.Tensor, min_similarity: float | None = None,
+                              chunk: int = 1024):
     """Mutual nearest neighbours of L2-normalised descriptors.
 
     desc0: N×D, desc1: M×D. Returns matches0 (N, long, −1 where none) and scores0 (N,
     cosine similarity of the match, 0 where none). With `min_similarity`, matches below
-    it are dropped. The relation is symmetric: matching 1→0 gives the inverse matches.
+    it are dropped. Row i and column j match when j is i's nearest column (the first on a
+    tie) and i reaches column j's maximum, the first of the rows that chose j if several
+    do. Both directions read one product desc0 @ desc1ᵀ, computed `chunk` rows at a time
+    through one reused buffer, as `product_top2`, each chunk reduced along both axes while
+    it is in cache: a second product for the reverse search cost about two thirds of the first.
     """
-    if len(desc0) == 0 or len(desc1) == 0:
-        return torch.full((len(desc0),), -1, dtype=torch.long), torch.zeros(len(desc0))
-    best0, nn0 = (t[:, 0] for t in row_top(desc0, desc1))
-    # Only the columns some row chose can be mutual: the reverse product over those alone
-    # (a second product also beats a column-wise argmax, which strides through memory).
-    cols, slot = torch.unique(nn0, return_inverse=True)
-    nn1 = row_top(desc1[cols], desc0)[1][:, 0]
-    mutual = nn1[slot] == torch.arange(len(desc0), device=desc0.device)
+    n, m = len(desc0), len(desc1)
+    if n == 0 or m == 0:
+        return torch.full((n,), -1, dtype=torch.long), torch.zeros(n)
+    buf = _scratch(min(chunk, n), m, desc0.dtype, desc0.device)
+    best0 = torch.empty(n, dtype=desc0.dtype, device=desc0.device)
+    nn0 = torch.empty(n, dtype=torch.long, device=desc0.device)
+    best1 = torch.full((m,), -math.inf, dtype=desc0.dtype, device=desc0.device)
+    for i in range(0, n, chunk):
+        sim = torch.mm(desc0[i : i + chunk], desc1.T, out=buf[: len(desc0[i : i + chunk])])
+        best0[i : i + chunk], nn0[i : i + chunk] = row_max(sim)
+        torch.maximum(best1, torch.amax(sim, dim=0), out=best1)
+    rows = torch.arange(n, device=desc0.device)
+    reaches = best0 == best1[nn0]
+    first = torch.full((m,), n, dtype=torch.long, device=desc0.device)
+    first.scatter_reduce_(0, nn0[reaches], rows[reaches], "amin")
+    mutual = reaches & (first[nn0] == rows)
     if min_similarity is not None:
         mutual &= best0 >= min_similarity
     matches0 = torch.where(mutual, nn0, torch.full_like(nn0, -1))
@@ -162,6 +171,7 @@ def match_features(
     features_path1: Path | None = None,
     candidates1: dict[str, np.ndarray] | None = None,
     max_keypoints: int | None = None,
+    max_keypoints0: int | None = None,
 ) -> Path:
     """Match every pair, name0 read from `features_path` and name1 from `features_path1`
     (default: the same file), into `output` (hloc matches layout). method: mnn (mutual
@@ -171,11 +181,12 @@ def match_features(
     that observe a map point, `localization.map_keypoints`); the others are left out of
     the matching, and matches0 still index name1's full keypoint list.
     max_keypoints: only the `strongest_keypoints` of both images are matched, with the
-    same index convention."""
+    same index convention; max_keypoints0: those of name0 only (a query's budget, with or
+    without candidates1)."""
     if method not in MATCHERS:
         raise ValueError(f"unknown matching method {method!r}; expected one of {MATCHERS}")
-    if max_keypoints is not None and candidates1 is not None:
-        raise ValueError("match_features takes candidates1 or max_keypoints, not both")
+    if max_keypoints is not None and (candidates1 is not None or max_keypoints0 is not None):
+        raise ValueError("match_features takes max_keypoints, or candidates1 and max_keypoints0, not both")
     lightglue = _lightglue_for(features_path, features_path1, device) if method == "lightglue" else None
     n_matches = 0
     with open_h5(features_path) as f0, open_h5(features_path1 or features_path) as f1, atomic_h5(
@@ -190,6 +201,8 @@ def match_features(
                 keep1 = _candidates(candidates1, name1, features_path1 or features_path)
             elif max_keypoints is not None:
                 keep0, keep1 = strongest_keypoints(feat0.scores, max_keypoints), strongest_keypoints(feat1.scores, max_keypoints)
+            if max_keypoints0 is not None:
+                keep0 = strongest_keypoints(feat0.scores, max_keypoints0)
             feat0, feat1 = _subset(feat0, keep0), _subset(feat1, keep1)
             d0 = torch.from_numpy(feat0.descriptors).to(device)
             d1 = torch.from_numpy(feat1.descriptors).to(device)
@@ -260,7 +273,7 @@ def sift_ratio_matches(desc0: torch.Tensor, desc1: torch.Tensor, max_ratio: floa
     b = torch.nn.functional.normalize(desc1.float(), dim=1)
 
     def one_way(x, y):
-        top, idx = row_top(x, y, k=2)
+        top, idx = product_top2(x, y)
         dist = torch.arccos(top.clamp(-1, 1))
         ok = (dist[:, 0] <= max_distance) & (dist[:, 0] < max_ratio * dist[:, 1])
         return torch.where(ok, idx[:, 0], torch.full_like(idx[:, 0], -1)), dist[:, 0]

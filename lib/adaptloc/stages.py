@@ -209,11 +209,12 @@ def retrieval_pairs(*, dataset: dict, split: Path, queries: Path, db: Path, voca
 
 
 def query_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: Path, splits: list[str], num_pairs: int,
-                  min_similarity: float, map_keypoints_only: bool, device: str, method: str, matcher: str, threads: int,
-                  shard: str | None, output: Path) -> Path:
+                  min_similarity: float, map_keypoints_only: bool, max_keypoints: int | None, device: str, method: str,
+                  matcher: str, threads: int, shard: str | None, output: Path) -> Path:
     """Matches (`matcher`: mnn or lightglue) of the queries in the roles `splits` to their
     top `num_pairs` retrieved reference images; with `map_keypoints_only`, to the reference
-    keypoints that observe a point of the map `model` only."""
+    keypoints that observe a point of the map `model` only; with `max_keypoints`, from each
+    query's strongest keypoints only."""
     fix_threads(threads)
     from .backbones import resolve_device
     from .localization import map_keypoints
@@ -223,8 +224,9 @@ def query_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: P
     chosen = chunk(top_pairs(read_pairs(pairs), set(_names_in(split, splits)), num_pairs), shard)
     return match_features(queries, chosen, output, method=matcher, min_similarity=min_similarity, device=resolve_device(device),
                           features_path1=db, candidates1=map_keypoints(model) if map_keypoints_only else None,
-                          attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs, map_keypoints_only=map_keypoints_only)
-                          | shard_attrs(shard, chosen))
+                          max_keypoints0=max_keypoints,
+                          attrs=dict(method=method, pairs=str(pairs), num_pairs=num_pairs, map_keypoints_only=map_keypoints_only,
+                                     query_max_keypoints=max_keypoints or "all") | shard_attrs(shard, chosen))
 
 
 # Registration of the few-shot images ---------------------------------------------------------
@@ -521,11 +523,12 @@ def online_features(*, dataset: dict, split: Path, stream: dict, batch: str, bac
 
 
 def online_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: Path, dataset: dict, stream: dict, batch: str,
-                   num_pairs: int, min_similarity: float, map_keypoints_only: bool, matcher: str, device: str, threads: int,
-                   output: Path) -> Path:
+                   num_pairs: int, min_similarity: float, map_keypoints_only: bool, max_keypoints: int | None, matcher: str,
+                   device: str, threads: int, output: Path) -> Path:
     """Matches of one batch's queries to their top `num_pairs` retrieved reference images,
     as the query chain matches them (`query_matches`: with `map_keypoints_only`, to the
-    reference keypoints that observe a point of the map `model` only)."""
+    reference keypoints that observe a point of the map `model` only; with `max_keypoints`,
+    from each query's strongest keypoints only)."""
     fix_threads(threads)
     from .backbones import resolve_device
     from .localization import map_keypoints
@@ -535,9 +538,9 @@ def online_matches(*, queries: Path, db: Path, model: Path, pairs: Path, split: 
     names = {n for v in _batch_names(dataset, split, stream, batch).values() for n in v}
     return match_features(queries, top_pairs(read_pairs(pairs), names, num_pairs), output, method=matcher,
                           min_similarity=min_similarity, device=resolve_device(device), features_path1=db,
-                          candidates1=map_keypoints(model) if map_keypoints_only else None,
+                          candidates1=map_keypoints(model) if map_keypoints_only else None, max_keypoints0=max_keypoints,
                           attrs=dict(method=stream["name"], batch=batch, pairs=str(pairs), num_pairs=num_pairs,
-                                     map_keypoints_only=map_keypoints_only))
+                                     map_keypoints_only=map_keypoints_only, query_max_keypoints=max_keypoints or "all"))
 
 
 def online_localize(*, dataset: dict, split: Path, stream: dict, batch: str, features: Path, matches: Path, pairs: Path,

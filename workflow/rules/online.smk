@@ -44,6 +44,7 @@ rule online_matches:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
         map_keypoints_only=config["matching"]["map_keypoints_only"],
+        max_keypoints=config["matching"]["query_max_keypoints"],
         matcher=config["matching"]["method"],
         device=config["device"],
     log:

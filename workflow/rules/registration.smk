@@ -57,9 +57,10 @@ rule registration_learned_matches:
     params:
         num_pairs=config["localization"]["num_pairs"],
         min_similarity=config["matching"]["min_similarity"],
-        # Every reference keypoint, whatever matching.map_keypoints_only says: the learned
-        # check's support threshold is counted that way, and its decisions fix the training set.
+        # Every keypoint, whatever matching.map_keypoints_only and query_max_keypoints say: the
+        # learned check's support threshold is counted that way, and its decisions fix the training set.
         map_keypoints_only=False,
+        max_keypoints=None,
         matcher=config["matching"]["method"],
         device=config["device"],
         splits=["train", "val"],

@@ -152,6 +152,14 @@ properties:
           (a lower inlier ratio) and recall within one query: false until a dataset shows a gain
         type: boolean
         default: false
+      query_max_keypoints:
+        description: >-
+          match only each query's strongest keypoints (test, validation and online queries; null:
+          all the backbone extracted). The registration check and the training's validation
+          metric always use all. Decided on the development benchmark (docs/results.md)
+        type: [integer, "null"]
+        minimum: 1
+        default: null
   sfm:
     type: object
     additionalProperties: false
