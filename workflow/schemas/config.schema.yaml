@@ -156,7 +156,8 @@ properties:
         description: >-
           match only each query's strongest keypoints (test, validation and online queries; null:
           all the backbone extracted). The registration check and the training's validation
-          metric always use all. Decided on the development benchmark (docs/results.md)
+          metric always use all. Decided on the development benchmark (docs/results.md): all;
+          2,048 lost 2.1 points of night recall at 0.25 m over 7 networks
         type: [integer, "null"]
         minimum: 1
         default: null
