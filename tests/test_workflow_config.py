@@ -139,3 +139,16 @@ def test_online_rounds_are_jobs_and_the_zero_shot_stream_needs_no_sift(tmp_path)
     out = r.stdout + r.stderr
     assert "rule online_adapt:" in out
     assert "rule registration:" not in out and "backbone=sift" not in out and "rule adapt:" not in out
+
+
+def test_every_experiment_file_validates_and_the_ladder_names_every_rung():
+    """An experiment's `streams` replaces the default streams (a merge keeps no default
+    inside a given key): the ladder must name each rung itself, one start for all."""
+    from adaptloc.config import CONFIG, load_config
+
+    for path in sorted((PROJECT / "experiments").glob("*.yaml")):
+        load_config(CONFIG, path)
+    streams = load_config(CONFIG, PROJECT / "experiments" / "ladder.yaml")["online"]["streams"]
+    rungs = {(c["accept"], c["labels"]) for c in streams.values()}
+    assert rungs == {("none", "estimated"), ("rule", "estimated"), ("rule", "ground_truth"), ("all", "ground_truth")}
+    assert {c["start"] for c in streams.values()} == {"ours"}
