@@ -116,7 +116,8 @@ def main():
             for matcher in args.matchers:
                 for restrict in [s == "map" for s in args.settings]:
                     for budget in budgets:
-                        rows.append(measure(config, args.dataset, method, args.split, matcher, restrict, budget, num_pairs, Path(tmp)))
+                        rows.append(measure(config, args.dataset, method, args.split, matcher, restrict, budget, num_pairs,
+                                            Path(tmp)))
                         print(rows[-1], flush=True)
     table = pd.DataFrame(rows)
     out = HERE / f"query_matching_{args.dataset}_{args.split}.md"

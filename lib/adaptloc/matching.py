@@ -187,6 +187,7 @@ def match_features(
         raise ValueError(f"unknown matching method {method!r}; expected one of {MATCHERS}")
     if max_keypoints is not None and (candidates1 is not None or max_keypoints0 is not None):
         raise ValueError("match_features takes max_keypoints, or candidates1 and max_keypoints0, not both")
+    budget0 = max_keypoints if max_keypoints is not None else max_keypoints0
     lightglue = _lightglue_for(features_path, features_path1, device) if method == "lightglue" else None
     n_matches = 0
     with open_h5(features_path) as f0, open_h5(features_path1 or features_path) as f1, atomic_h5(
@@ -200,9 +201,9 @@ def match_features(
             if candidates1 is not None:
                 keep1 = _candidates(candidates1, name1, features_path1 or features_path)
             elif max_keypoints is not None:
-                keep0, keep1 = strongest_keypoints(feat0.scores, max_keypoints), strongest_keypoints(feat1.scores, max_keypoints)
-            if max_keypoints0 is not None:
-                keep0 = strongest_keypoints(feat0.scores, max_keypoints0)
+                keep1 = strongest_keypoints(feat1.scores, max_keypoints)
+            if budget0 is not None:
+                keep0 = strongest_keypoints(feat0.scores, budget0)
             feat0, feat1 = _subset(feat0, keep0), _subset(feat1, keep1)
             d0 = torch.from_numpy(feat0.descriptors).to(device)
             d1 = torch.from_numpy(feat1.descriptors).to(device)
