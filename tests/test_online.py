@@ -185,3 +185,22 @@ def test_streams_at_every_seed_start_from_the_same_seed():
         resolve_streams(dict(online, streams={"x": dict(start="nope", method="ours", labels="estimated")}), methods, 0)
     with pytest.raises(StreamError, match="trains nothing"):
         resolve_streams(dict(online, streams={"x": dict(start="ours", method="pretrained", labels="estimated")}), methods, 0)
+
+
+def test_replayed_few_shot_pairs_take_the_share_asked_for():
+    from adaptloc.adaptation import replay_repeats
+
+    assert replay_repeats(300, 100, None) == 1  # uniform: every pair once
+    assert replay_repeats(0, 100, 0.5) == 1 and replay_repeats(300, 0, 0.5) == 1  # nothing to weigh against
+    def share_of(k, accepted, replayed):
+        return k * replayed / (accepted + k * replayed)
+
+    for accepted, replayed, share in [(300, 100, 0.5), (1100, 110, 0.5), (370, 110, 0.4), (2000, 90, 0.3)]:
+        k = replay_repeats(accepted, replayed, share)
+        assert k == 3 if (accepted, replayed, share) == (300, 100, 0.5) else k > 1
+        # No other whole number of repeats comes closer to the share, within the rounding of k.
+        assert abs(share_of(k, accepted, replayed) - share) <= abs(share_of(k - 1, accepted, replayed) - share)
+        assert abs(share_of(k, accepted, replayed) - share) <= abs(share_of(k + 1, accepted, replayed) - share) + 0.02
+    assert replay_repeats(50, 110, 0.5) == 1  # never fewer than once
+    with pytest.raises(ValueError, match="fewshot_share"):
+        replay_repeats(300, 100, 1.0)

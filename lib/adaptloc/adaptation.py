@@ -98,16 +98,31 @@ def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method
     return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, provenance)
 
 
+def replay_repeats(accepted: int, replayed: int, share: float | None) -> int:
+    """How many times each replayed few-shot training pair enters an online update's epoch
+    so that the few-shot pairs make about `share` of it beside `accepted` pseudo-labelled
+    pairs: round(share / (1 − share) · accepted / replayed), at least once (None, or no
+    pair of either kind: once). Uniform replay lets the accepted queries, ten times the
+    few-shot images after four rounds, outweigh the only labels registered independently."""
+    if share is None or not accepted or not replayed:
+        return 1
+    if not 0 < share < 1:
+        raise ValueError(f"online.fewshot_share must lie strictly between 0 and 1, got {share}")
+    return max(1, round(share / (1 - share) * accepted / replayed))
+
+
 def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str, seed: int,
                 steps: int, accept: str, previous: Path | None, rounds: list[Path], fewshot: Path | None,
                 fewshot_shots: tuple[int, int] | None, split: Path | None, statistics: Path | None, features: Path,
-                model: Path, log: Path) -> Path:
+                model: Path, log: Path, fewshot_share: float | None = None) -> Path:
     """One online update (adaptloc.online): train on from the `previous` checkpoint (None:
     the starting network) on every accepted image of `rounds` (their pseudo-label
     correspondences; the last is this round's) and the `fewshot` correspondences (those of
     the start method's own shots, `fewshot_shots` = (shots, seed), where it trained on
     fewer), for `steps` steps at `seed`, with `method`'s losses and options; the checkpoint
     is the step of most correct validation matches (step 0: the previous network).
+    `fewshot_share`: the few-shot training pairs are repeated so that they make about that
+    share of every epoch (`replay_repeats`; None: every pair once).
 
     The weights are `method`'s: numbers as given; 'auto' from its loss `statistics` (a
     stream from a few-shot method), or, for a stream with no labelled image, measured once
@@ -122,16 +137,19 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     net = build_backbone(backbone, backbone_options, device)
     meta = load_trainable(net, previous) if previous else {}
     this_round = read_correspondences(rounds[-1]) if rounds else []
-    pairs = [p for path in rounds for p in read_correspondences(path)]
+    accepted = [p for path in rounds for p in read_correspondences(path)]
+    replayed = []
     if fewshot:
         own = read_correspondences(fewshot)
-        pairs += few_shot_pairs(own, split, *fewshot_shots) if fewshot_shots else own
+        replayed = few_shot_pairs(own, split, *fewshot_shots) if fewshot_shots else own
+    pairs = accepted + replayed
     training = dict(method.training, seed=seed, steps=steps, select_by="matches")
     train_targets = {p.target for p in pairs if p.split == "train"}
     val_targets = {p.target for p in pairs if p.split == "val"}
     provenance = dict(method=method.name, previous=str(previous) if previous else None, rounds=[str(r) for r in rounds],
                       fewshot=str(fewshot) if fewshot else None, train_images=len(train_targets),
-                      val_images=len(val_targets), backbone_options=dict(backbone_options), accept=accept)
+                      val_images=len(val_targets), backbone_options=dict(backbone_options), accept=accept,
+                      fewshot_share=fewshot_share)
     why = None
     if accept != "none" and not {p.target for p in this_round}:
         why = "this round added no labelled image"
@@ -144,10 +162,14 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
         write_log([], log)
         return Path(model)
     cache = TargetCache(net, ds.image_root, sorted(train_targets | val_targets))
-    train_pairs = load_pairs([p for p in pairs if p.split == "train"], features, cache, net.device)
+    accepted_train = load_pairs([p for p in accepted if p.split == "train"], features, cache, net.device)
+    replayed_train = load_pairs([p for p in replayed if p.split == "train"], features, cache, net.device)
+    repeats = replay_repeats(len(accepted_train), len(replayed_train), fewshot_share)
+    train_pairs = accepted_train + replayed_train * repeats
     val_pairs = load_pairs([p for p in pairs if p.split == "val"], features, cache, net.device)
-    logger.info("online update: %d training pairs of %d images, %d validation pairs of %d images",
-                len(train_pairs), len(train_targets), len(val_pairs), len(val_targets))
+    logger.info("online update: %d training pairs of %d images (%d accepted, %d few-shot ×%d), %d validation pairs of "
+                "%d images", len(train_pairs), len(train_targets), len(accepted_train), len(replayed_train), repeats,
+                len(val_pairs), len(val_targets))
     if not needs_statistics(method.weights):
         lambdas = resolve_weights(method.weights, None, training["weighting"])
     elif statistics:

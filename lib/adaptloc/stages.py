@@ -597,7 +597,7 @@ def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method
                        method=MethodSpec.from_param(method), device=device, seed=stream["seed"], steps=stream["steps"],
                        accept=stream["accept"], previous=previous, rounds=rounds, fewshot=fewshot,
                        fewshot_shots=tuple(fewshot_shots) if fewshot_shots else None, split=split, statistics=statistics,
-                       features=features, model=model, log=log)
+                       features=features, model=model, log=log, fewshot_share=stream["fewshot_share"])
 
 
 def online_poses(*, parts: list[Path], output: Path) -> Path:

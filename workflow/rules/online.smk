@@ -129,7 +129,7 @@ rule online_adapt:
         log="results/{dataset}/online/{stream}/round{round}/{condition}/training_log.csv",
     params:
         dataset=dataset_params,
-        stream=stream_param("seed", "steps", "accept"),
+        stream=stream_param("seed", "steps", "accept", "fewshot_share"),
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
         method=lambda w: canonical(SPECS[w.dataset][STREAMS[w.dataset][w.stream].method].param()),

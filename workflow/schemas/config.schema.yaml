@@ -443,6 +443,14 @@ properties:
         type: integer
         minimum: 1
         default: 100
+      fewshot_share:
+        description: >-
+          share of every update's training pairs taken by the replayed few-shot images (their pairs repeated,
+          adaptloc.adaptation.replay_repeats); null: every pair once, so the accepted queries take a growing share
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+        default: null
       min_inliers:
         description: PnP inliers a query needs to be accepted (the registration's 15, as in the paper)
         type: integer
