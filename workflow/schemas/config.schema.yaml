@@ -447,10 +447,11 @@ properties:
         description: >-
           share of every update's training pairs taken by the replayed few-shot images (their pairs repeated,
           adaptloc.adaptation.replay_repeats); null: every pair once, so the accepted queries take a growing share
+          (~90 % after four rounds). 0.5 decided on the development benchmark (docs/results.md)
         type: [number, "null"]
         exclusiveMinimum: 0
         exclusiveMaximum: 1
-        default: null
+        default: 0.5
       min_inliers:
         description: PnP inliers a query needs to be accepted (the registration's 15, as in the paper)
         type: integer
