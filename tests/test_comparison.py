@@ -115,3 +115,27 @@ def test_default_pairs_and_markdown():
     b = errors_frame("pretrained", [True, False, False])
     md = comparison_markdown(compare({"ours": [a], "pretrained": [b]}, [("ours", "pretrained")], [(0.25, 2.0)]))
     assert "| ours | pretrained | night (3) | +33.3 [" in md and "1 gained, 0 lost" in md
+
+
+def test_paired_script_compares_runs_from_their_errors_files(tmp_path):
+    """benchmarks/paired.py: each run's recall and the pair's paired difference, from errors.csv."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    names = [f"query/night/q{i:03d}.jpg" for i in range(20)]
+
+    def errors(right: int, path: Path) -> str:
+        pd.DataFrame(dict(method="m", condition="night", name=names, position_error_m=[0.1] * right + [9.0] * (20 - right),
+                          rotation_error_deg=1.0, localized=True)).to_csv(path, index=False)
+        return str(path)
+
+    out = tmp_path / "paired.md"
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "paired.py"
+    r = subprocess.run([sys.executable, str(script), "--run", f"a={errors(15, tmp_path / 'a.csv')}", "--run",
+                        f"b={errors(10, tmp_path / 'b.csv')}", "--pair", "a:b", "--title", "t", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    text = out.read_text()
+    assert "| a | 1 | night (20) | 75.0 | 75.0 | 75.0 |" in text and "| b | 1 | night (20) | 50.0 | 50.0 | 50.0 |" in text
+    assert "| a | b | night (20) | +25.0 [" in text and "(5 gained, 0 lost" in text
