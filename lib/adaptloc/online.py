@@ -26,7 +26,8 @@ Its correspondences come from reprojecting the map with its estimated pose (or, 
 oracle, its ground-truth pose), with the few-shot images' occlusion and view tests
 (adaptloc.correspondences). After each round the network trains on from its previous
 state on every image accepted so far (replay), plus the few-shot images when the stream
-starts from a few-shot method (those of its own shots); a round that accepts nothing
+starts from a few-shot method (those of its own shots, repeated to make `fewshot_share`
+of every epoch); a round that accepts nothing
 trains nothing (the control stream excepted). The checkpoint is chosen by correct
 validation matches with the previous network as step 0 (adaptloc.training), whatever the
 method's own `select_by`, so an update that makes the matching metric worse is not kept. Validation images are the few-shot ones, or, for a
