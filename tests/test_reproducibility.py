@@ -2,7 +2,7 @@
 vector-unit caps and fixed threads per stage.
 
 The end-to-end test runs the tiny DAG as another machine would, beside the session's run
-(tiny_run: this machine's own CPU, 2 cores, the default `cpu_isa: avx2`): an AVX2-only CPU
+(tiny_run: this machine's own CPUs at --cores 4, the default `cpu_isa: avx2`): an AVX2-only CPU
 (emulated here with the libraries' own caps, which is what such a CPU picks by itself, and
 `cpu_isa: native`, so the pipeline adds nothing) with one core and Snakemake's --cores 3.
 Every file must be the same bytes (benchmarks/same_outputs.py). Without the caps the same

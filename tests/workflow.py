@@ -25,7 +25,15 @@ def write_config(path: Path, config: dict) -> Path:
     return path
 
 
-def snakemake(workdir: Path, config: Path, *args: str, dry_run: bool = True, timeout: int = 900, cores: int = 2,
+# Snakemake's core budget for the tests' runs: twice the reference machine's 2 cores. Every
+# rule fixes its own threads, so outputs do not depend on --cores (tests/test_reproducibility.py
+# runs at 3 on one CPU); a tiny job spends most of its few seconds starting Python and
+# importing torch, which two jobs a core overlap (the tiny online streams: 227 s instead of
+# 354 s at --cores 2, the same outputs by benchmarks/same_outputs.py).
+CORES = 4
+
+
+def snakemake(workdir: Path, config: Path, *args: str, dry_run: bool = True, timeout: int = 900, cores: int = CORES,
               env: dict | None = None, cpus: set[int] | None = None) -> subprocess.CompletedProcess:
     """`snakemake` on the project's Snakefile with only `config` (the project's
     config.yaml is replaced, not merged), with `env` added to the environment and, given
