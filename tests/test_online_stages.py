@@ -103,7 +103,8 @@ def _round(work, config, *, rounds, accept="rule", lr=None):
                         steps=3, accept=accept, previous=work / "results/tiny/adaptation/ours/night/model.pt", rounds=rounds,
                         fewshot=work / "results/tiny/correspondences/night.h5", fewshot_shots=None, split=None,
                         statistics=work / "results/tiny/adaptation/loss_statistics/ours/night.csv",
-                        features=work / "results/tiny/features/xfeat-db.h5", model=out / "model.pt", log=out / "log.csv")
+                        features=work / "results/tiny/features/xfeat-db.h5", model=out / "model.pt", log=out / "log.csv",
+                        fewshot_share=config["online"]["fewshot_share"])
     return torch.load(model, weights_only=True)
 
 

@@ -114,7 +114,7 @@ def replay_repeats(accepted: int, replayed: int, share: float | None) -> int:
 def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str, seed: int,
                 steps: int, accept: str, previous: Path | None, rounds: list[Path], fewshot: Path | None,
                 fewshot_shots: tuple[int, int] | None, split: Path | None, statistics: Path | None, features: Path,
-                model: Path, log: Path, fewshot_share: float | None = None) -> Path:
+                model: Path, log: Path, fewshot_share: float | None) -> Path:
     """One online update (adaptloc.online): train on from the `previous` checkpoint (None:
     the starting network) on every accepted image of `rounds` (their pseudo-label
     correspondences; the last is this round's) and the `fewshot` correspondences (those of
