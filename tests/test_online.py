@@ -192,12 +192,14 @@ def test_replayed_few_shot_pairs_take_the_share_asked_for():
 
     assert replay_repeats(300, 100, None) == 1  # uniform: every pair once
     assert replay_repeats(0, 100, 0.5) == 1 and replay_repeats(300, 0, 0.5) == 1  # nothing to weigh against
+    assert replay_repeats(300, 100, 0.5) == 3  # 300 few-shot pair entries beside 300 accepted
+
     def share_of(k, accepted, replayed):
         return k * replayed / (accepted + k * replayed)
 
-    for accepted, replayed, share in [(300, 100, 0.5), (1100, 110, 0.5), (370, 110, 0.4), (2000, 90, 0.3)]:
+    for accepted, replayed, share in [(1100, 110, 0.5), (370, 110, 0.4), (2000, 90, 0.3)]:
         k = replay_repeats(accepted, replayed, share)
-        assert k == 3 if (accepted, replayed, share) == (300, 100, 0.5) else k > 1
+        assert k > 1
         # No other whole number of repeats comes closer to the share, within the rounding of k.
         assert abs(share_of(k, accepted, replayed) - share) <= abs(share_of(k - 1, accepted, replayed) - share)
         assert abs(share_of(k, accepted, replayed) - share) <= abs(share_of(k + 1, accepted, replayed) - share) + 0.02

@@ -136,8 +136,9 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     ds = load_dataset(**dataset)
     net = build_backbone(backbone, backbone_options, device)
     meta = load_trainable(net, previous) if previous else {}
-    this_round = read_correspondences(rounds[-1]) if rounds else []
-    accepted = [p for path in rounds for p in read_correspondences(path)]
+    per_round = [read_correspondences(path) for path in rounds]  # each file read once
+    this_round = per_round[-1] if per_round else []
+    accepted = [p for found in per_round for p in found]
     replayed = []
     if fewshot:
         own = read_correspondences(fewshot)
