@@ -23,6 +23,16 @@ datasets:
     target_conditions: [night]
     split: {n_train: 20, n_val: 16, seed: 0}
     synthetic: {preset: default, seed: 1, night_lamp_strength: 2.0}
+  headroom:
+    # Where adaptation has room to win (benchmarks/headroom.md): the generator at scene seed 2
+    # under every condition it renders, each its own adapted model; pretrained, ours and the
+    # transductive ceiling measured per condition to fix the hard benchmark from them.
+    type: synthetic
+    root: datasets/headroom
+    target_conditions: [night, dusk, rain, snow, lowlight]
+    split: {n_train: 20, n_val: 16, seed: 0}
+    synthetic: {preset: default, seed: 2, num_dusk_queries: 236, num_rain_queries: 236, num_snow_queries: 236,
+                num_lowlight_queries: 236}
   aachen:
     # Aachen Day-Night v1.1, placed by the user (README: "Running on Aachen").
     type: aachen

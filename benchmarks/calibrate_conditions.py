@@ -10,8 +10,9 @@ is not occluded there. Writes benchmarks/calibration.md and prints it.
     python benchmarks/calibrate_conditions.py --root /tmp/synthetic_default
     python benchmarks/calibrate_conditions.py --root ... --sweep night_exposure=0.01,0.02,0.03,0.05,0.1
 
---sweep re-renders (in memory, same poses and noise seeds) a subset of the night queries
-with other values of one option: the one-off calibration of the night model's defaults.
+--sweep re-renders (in memory, same poses and noise seeds) a subset of one condition's
+queries (--sweep-condition, night by default) with other values of one option: the
+one-off calibration of a condition model's defaults.
 """
 from adaptloc.config import load_config  # noqa: I001
 from adaptloc.reproducibility import run_under
@@ -128,8 +129,9 @@ def main():
     ap.add_argument("--pairs", type=int, default=3, help="closest references per query")
     ap.add_argument("--top-k", type=int, default=4096)
     ap.add_argument("--threshold", type=float, default=3.0, help="reprojection error of a correct match (px)")
-    ap.add_argument("--sweep", default=None, help="option=v1,v2,...: re-render night queries with other values")
-    ap.add_argument("--sweep-queries", type=int, default=60, help="night queries re-rendered per sweep value")
+    ap.add_argument("--sweep", default=None, help="option=v1,v2,...: re-render queries with other values")
+    ap.add_argument("--sweep-condition", default="night", help="the condition whose queries are re-rendered")
+    ap.add_argument("--sweep-queries", type=int, default=60, help="queries re-rendered per sweep value")
     ap.add_argument("--conditions", default=None, help="comma-separated conditions to measure (default: all)")
     ap.add_argument("--out", type=Path, default=HERE / "calibration.md")
     args = ap.parse_args()
@@ -143,7 +145,9 @@ def main():
     meta, views = load_views(args.root)
     opts = meta["options"]
     refs = [v for v in views if v["condition"] == "db"]
-    conds = [c for c in ("day", "night", "dusk", "rain", "snow") if any(v["condition"] == c for v in views)]
+    from adaptloc.datasets.synthetic import conditions as cd
+
+    conds = [c for c in cd.CONDITIONS if any(v["condition"] == c for v in views)]
     if args.conditions:
         conds = [c for c in conds if c in args.conditions.split(",")]
     images = lambda v: cv2.imread(str(args.root / "images_upright" / v["name"]))[..., ::-1].copy()  # noqa: E731
@@ -155,7 +159,7 @@ def main():
                         args.threshold, cache)) for c in conds]
     t_measure = time.perf_counter() - t1
     day = dict(rows).get("day", rows[0][1])["correct"] or 1.0
-    night_opts = {k: v for k, v in opts.items() if k.startswith("night_")}
+    models = {c: {k: v for k, v in opts.items() if k.startswith(f"{c}_")} for c in ("night", "lowlight") if c in conds}
     md = [
         "# Synthetic benchmark: how hard is each condition for pretrained XFeat",
         "",
@@ -167,35 +171,36 @@ def main():
         "",
         table(rows, day),
         "",
-        "Night model: " + ", ".join(f"{k}={v}" for k, v in night_opts.items()),
-        "",
+        *(f"{c.capitalize()} model: " + ", ".join(f"{k}={v}" for k, v in m.items()) + "\n" for c, m in models.items()),
     ]
     if args.sweep:
         name, values = args.sweep.split("=")
-        from adaptloc.datasets.synthetic import conditions as cd, resolve
-        from adaptloc.datasets.synthetic.generate import STREAM_IMAGE
+        from adaptloc.datasets.synthetic import resolve
+        from adaptloc.datasets.synthetic.generate import JPEG_QUALITY, STREAM_IMAGE, noise_key
         from adaptloc.datasets.synthetic.scene import build_scene
 
         full = resolve(opts)
         scene = build_scene(np.random.default_rng([full["seed"], 0]), np.random.default_rng([full["seed"], 1]), full)
-        night = [v for v in views if v["condition"] == "night"][: args.sweep_queries]
+        cond = args.sweep_condition
+        swept = [v for v in views if v["condition"] == cond][: args.sweep_queries]
         sweep_rows = []
         for value in values.split(","):
             o = resolve({**opts, name: type(full[name])(float(value)) if not isinstance(full[name], list) else value})
 
             def render(v, o=o):
-                if v["condition"] != "night":
+                if v["condition"] != cond:
                     return images(v)
-                rng = np.random.default_rng([full["seed"], STREAM_IMAGE, v["index"]])
-                params = cd.sample_params("night", o, rng, len(scene.lamps))
+                rng = np.random.default_rng([full["seed"], STREAM_IMAGE, *noise_key(v["index"], v["name"], cond)])
+                params = cd.sample_params(cond, o, rng, len(scene.lamps))
                 img, _ = cd.photograph(scene, v["camera"], v["pose"], params, o, rng)
-                ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, o["jpeg_quality"]])
+                quality = o[JPEG_QUALITY.get(cond, "jpeg_quality")]
+                ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
                 return cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1].copy()
 
-            s = measure(night, refs, render, depths, extract, args.pairs, args.threshold, cache)
-            sweep_rows.append((f"night, {name}={value}", s))
+            s = measure(swept, refs, render, depths, extract, args.pairs, args.threshold, cache)
+            sweep_rows.append((f"{cond}, {name}={value}", s))
             print(f"  {name}={value}: correct/pair {s['correct']:.0f} ({s['correct'] / day:.2f} of day)", flush=True)
-        md += [f"Sweep of `{name}` on the first {len(night)} night queries (re-rendered in memory with the same "
+        md += [f"Sweep of `{name}` on the first {len(swept)} {cond} queries (re-rendered in memory with the same "
                "poses and noise seeds; other options as above):", "", table(sweep_rows, day), ""]
     md += [f"Generation {t_gen:.0f} s (0 = reused), measurement {t_measure:.0f} s, total {time.perf_counter() - t0:.0f} s "
            f"on {torch.get_num_threads()} CPU threads."]

@@ -10,7 +10,7 @@ import pandas as pd
 
 from . import logger
 from .backbones import build_backbone
-from .correspondences import read_correspondences
+from .correspondences import not_adapted_reason, read_correspondences
 from .datasets import load_dataset
 from .io.files import atomic_write
 from .losses import LOSSES
@@ -55,7 +55,11 @@ def few_shot_pairs(pairs: list, split: Path | None, shots: int, seed: int) -> li
 
 def measure_statistics(*, dataset: dict, backbone: str, backbone_options: dict, options: dict, device: str,
                        correspondences: Path, features: Path, split: Path | None, output: Path) -> Path:
-    """Every loss's mean, std and gradient norm under the starting network (`output`, CSV)."""
+    """Every loss's mean, std and gradient norm under the starting network (`output`, CSV;
+    empty for a condition that is not adapted: nothing to measure them on)."""
+    if reason := not_adapted_reason(correspondences):
+        logger.warning("no loss statistics: %s", reason)
+        return write_statistics({}, output)
     net, cache, train_pairs, _ = _prepare(dataset, backbone, backbone_options, device, correspondences, features, options, split)
     stats = loss_statistics(net, train_pairs, cache, LossOptions.from_options(options, backbone_options["max_keypoints"]))
     for name, s in stats.items():
@@ -85,7 +89,11 @@ def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method
                  correspondences: Path, features: Path, statistics: Path | None, split: Path | None, model: Path,
                  log: Path) -> Path:
     """Train one method for one condition; `statistics` is read when its weights are 'auto'.
-    The checkpoint records the resolved weights and options (see training.train)."""
+    The checkpoint records the resolved weights and options (see training.train). A
+    condition that is not adapted (too few registered images) gets the starting network,
+    its checkpoint saying why (`trained: false`, `reason`)."""
+    if reason := not_adapted_reason(correspondences):
+        return keep_start(dataset, backbone, backbone_options, device, method.name, reason, model, log)
     training = method.training
     weighting = training["weighting"]
     lambdas = resolve_weights(method.weights, read_statistics(statistics) if statistics else None, weighting)
@@ -96,6 +104,18 @@ def train_method(*, dataset: dict, backbone: str, backbone_options: dict, method
     provenance = dict(configured_weights=dict(method.weights), weighting=weighting, backbone_options=dict(backbone_options),
                       correspondences=str(correspondences), shots=method.shots)
     return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, provenance)
+
+
+def keep_start(dataset: dict, backbone: str, backbone_options: dict, device: str, method: str, reason: str, model: Path,
+               log: Path) -> Path:
+    """The starting network saved as `method`'s model, saying why it was not trained."""
+    from .training import save_trainable, trainable_state
+
+    logger.warning("%s keeps the starting network: %s", method, reason)
+    net = build_backbone(backbone, backbone_options, device)
+    save_trainable(model, net.name, trainable_state(net), dict(method=method, trained=False, reason=reason, step=0))
+    write_log([], log)
+    return Path(model)
 
 
 def replay_repeats(accepted: int, replayed: int, share: float | None) -> int:

@@ -164,6 +164,14 @@ def write_correspondences(pairs: list[PairCorrespondences], targets: list[tuple[
     return Path(path)
 
 
+def not_adapted_reason(path: Path) -> str | None:
+    """Why a condition is not adapted (its few-shot images registered too few: the
+    correspondences file of stages.correspondences holds no pair and says so), or None."""
+    with open_h5(path) as f:
+        reason = f.attrs.get("not_adapted")
+    return str(reason) if reason is not None else None
+
+
 def read_correspondences(path: Path) -> list[PairCorrespondences]:
     out = []
     with open_h5(path) as f:

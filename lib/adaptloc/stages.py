@@ -287,14 +287,22 @@ def registration(*, dataset: dict, condition: str, split: Path, features: Path, 
 def correspondences(*, dataset: dict, condition: str, registration: Path, model: Path, features: Path, vocabulary: Path,
                     options: dict, min_train_images: int, output: Path) -> Path:
     """Training correspondences of the kept images: reference keypoints of map points
-    projected into each image with its registered pose, with their visual words."""
+    projected into each image with its registered pose, with their visual words. A
+    condition whose training images registered too few gets a file with no pair that says
+    why (attribute `not_adapted`): its methods keep the starting network, saying so, and
+    the other conditions go on."""
     from .correspondences import build_correspondences, write_correspondences
-    from .registration import check_enough_kept, read_registrations
+    from .registration import TooFewImagesError, check_enough_kept, read_registrations
     from .vocabulary import read_vocabulary
 
     ds = load_dataset(**dataset)
     registrations = read_registrations(registration)
-    check_enough_kept(registrations, min_train_images, registration)
+    try:
+        check_enough_kept(registrations, min_train_images, registration)
+    except TooFewImagesError as error:
+        logger.warning("%s is not adapted: %s", condition, error)
+        return write_correspondences([], [], output, attrs=dict(dataset=ds.name, condition=condition, options=options,
+                                                                not_adapted=str(error)))
     targets = [(r.name, r.split, ds.view(r.name).camera, r.training_pose) for r in registrations if r.kept]
     pairs = build_correspondences(targets, model, {v.name: v.pose for v in ds.references}, features,
                                   read_vocabulary(vocabulary), **options)

@@ -7,6 +7,7 @@ from adaptloc import methods as method_options
 from adaptloc.config import canonical
 from adaptloc.datasets.manifest import fingerprint
 from adaptloc.datasets.ground_truth import ground_truth_expected
+from adaptloc.datasets.synthetic.options import check_target_conditions
 from adaptloc.online import check_stream_order, order_file, resolve_streams
 from adaptloc.io.colmap import has_model
 from adaptloc.shards import shard_names
@@ -16,6 +17,8 @@ from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_poin
 DATASETS = config["datasets"]
 SHARDS = config["shards"]
 SYNTHETIC_DATASETS = [d for d, c in DATASETS.items() if c["type"] == "synthetic"]
+for _d in SYNTHETIC_DATASETS:
+    check_target_conditions(_d, DATASETS[_d]["target_conditions"], DATASETS[_d]["synthetic"])
 # What `snakemake` with no target builds: the embedded datasets, which need no download.
 DEMO_DATASETS = SYNTHETIC_DATASETS[:1]
 # The methods of the main table, then those the sweeps add (their own targets, not `all`).

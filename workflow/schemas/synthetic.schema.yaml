@@ -87,6 +87,12 @@ properties:
     maximum: 100000
     default: 0
     description: snow queries
+  num_lowlight_queries:
+    type: integer
+    minimum: 0
+    maximum: 100000
+    default: 0
+    description: photon-limited night queries
   workers:
     type:
     - integer
@@ -415,3 +421,81 @@ properties:
     maximum: 100000
     default: 600
     description: snow flakes per 640x480 image
+  lowlight_exposure:
+    type: number
+    minimum: 0.0001
+    maximum: 10.0
+    default: 0.05
+    description: 'fixed exposure: 3 % of the day''s median auto exposure (1.7 on the demo''s scene)'
+  lowlight_full_well:
+    type: number
+    minimum: 1.0
+    maximum: 60000.0
+    default: 1000.0
+    description: 'electrons at full scale: a 1 um phone pixel''s ~5,000 e- well at ~5x ISO gain'
+  lowlight_read_noise:
+    type: number
+    minimum: 0.0
+    maximum: 1000.0
+    default: 2.0
+    description: 'read noise (electrons): phone CMOS sensors 1-3 e- at high gain'
+  lowlight_lamp_daylight_min:
+    type: number
+    minimum: 0.0
+    maximum: 10.0
+    default: 0.15
+    description: lowest irradiance at a lamp's foot, as a share of daylight (drawn per image)
+  lowlight_lamp_daylight_max:
+    type: number
+    minimum: 0.0
+    maximum: 10.0
+    default: 0.5
+    description: highest irradiance at a lamp's foot, as a share of daylight
+  lowlight_lamps_on_fraction:
+    type: number
+    minimum: 0.0
+    maximum: 1.0
+    default: 0.4
+    description: 'share of lamps lit in each image: a few pools of light'
+  lowlight_lamp_color:
+    type: array
+    items:
+      type: number
+      minimum: 0
+    minItems: 3
+    maxItems: 3
+    default:
+    - 1.0
+    - 0.62
+    - 0.32
+    description: 'linear RGB of warm lamps (~2,700 K) with no white balance: the warm cast'
+  lowlight_ambient:
+    type: number
+    minimum: 0.0
+    maximum: 10.0
+    default: 0.02
+    description: faint ambient (sky glow), half the night's
+  lowlight_window_strength:
+    type: number
+    minimum: 0.0
+    maximum: 100.0
+    default: 0.3
+    description: brightness of lit windows
+  lowlight_blur_min_px:
+    type: number
+    minimum: 0.0
+    maximum: 10.0
+    default: 0.5
+    description: 'lowest Gaussian blur (pixels; drawn per image): optics and hand shake at long exposure'
+  lowlight_blur_max_px:
+    type: number
+    minimum: 0.0
+    maximum: 10.0
+    default: 1.5
+    description: highest Gaussian blur (pixels)
+  lowlight_jpeg_quality:
+    type: integer
+    minimum: 1
+    maximum: 100
+    default: 85
+    description: 'JPEG quality: the low end of phones'' 85-95'

@@ -11,6 +11,9 @@ given shot and read noise and encoded as 8-bit sRGB:
 - dusk: low warm sun, blue sky light, lamps and windows half on.
 - rain: overcast, wet darker ground reflecting the sky (Fresnel), haze, streaks.
 - snow: overcast, snow on upward-facing surfaces, haze, falling flakes.
+- lowlight: a photon-limited night: a phone at a fixed exposure a few percent of day's,
+  a few lamps whose pools reach 15-50 % of daylight, a warm cast, 1,000 electrons at full
+  scale (shot noise dominates), read noise, 0.5-1.5 px of blur, JPEG at phone quality.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from ...geometry import Pose
 from . import render as rd
 from .scene import KIND, Scene
 
-CONDITIONS = ("day", "night", "dusk", "rain", "snow")
+CONDITIONS = ("day", "night", "dusk", "rain", "snow", "lowlight")
 LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
@@ -39,11 +42,29 @@ def sample_params(condition: str, opts: dict, rng: np.random.Generator, num_lamp
                   else (-1.0, opts["dusk_sun_elevation_max_deg"]))
         p["sun_elevation_deg"] = float(rng.uniform(lo, hi))
         p["sun_azimuth_deg"] = float(rng.uniform(0, 360))
-    jitter = {"day": opts["day_exposure_jitter_ev"], "night": opts["night_exposure_jitter_ev"]}.get(condition, 0.3)
+    jitter = {"day": opts["day_exposure_jitter_ev"], "night": opts["night_exposure_jitter_ev"],
+              "lowlight": opts["night_exposure_jitter_ev"]}.get(condition, 0.3)
     p["exposure_ev"] = float(rng.uniform(-jitter, jitter))
     if condition in ("night", "dusk"):
         p["lamps_on"] = (rng.random(num_lamps) < opts["night_lamps_on_fraction"]).tolist()
+    if condition == "lowlight":
+        p["lamps_on"] = (rng.random(num_lamps) < opts["lowlight_lamps_on_fraction"]).tolist()
+        p["lamp_daylight"] = float(rng.uniform(opts["lowlight_lamp_daylight_min"], opts["lowlight_lamp_daylight_max"]))
+        p["blur_sigma_px"] = float(rng.uniform(opts["lowlight_blur_min_px"], opts["lowlight_blur_max_px"]))
     return p
+
+
+def daylight(opts: dict) -> float:
+    """Irradiance of an upward-facing surface under the highest sun and the sky: the unit
+    in which the photon-limited night's lamp pools are given."""
+    return 1.0 + opts["day_ambient"]
+
+
+def lamp_foot_factor(scene: Scene, opts: dict) -> float:
+    """The lamps' irradiance at their foot (the ground right below, at the lamps' mean
+    height) per unit strength: the fall-off 1 / (1 + h²/r²) of `_irradiance`."""
+    h = float(np.mean(scene.lamps[:, 2]))
+    return 1.0 / (1.0 + h**2 / opts["night_lamp_radius_m"] ** 2)
 
 
 def _sky(condition: str, ray: np.ndarray, sun: np.ndarray | None) -> np.ndarray:
@@ -56,7 +77,7 @@ def _sky(condition: str, ray: np.ndarray, sun: np.ndarray | None) -> np.ndarray:
     if condition == "dusk":
         col = (1 - el) ** 3 * np.array([1.0, 0.55, 0.30]) + (1 - (1 - el) ** 3) * np.array([0.15, 0.20, 0.45])
         return 0.5 * col
-    if condition == "night":  # light-polluted city sky: orange near the horizon, dark above
+    if condition in ("night", "lowlight"):  # light-polluted city sky: orange near the horizon, dark above
         return (1 - el) ** 4 * np.array([0.05, 0.035, 0.025]) + np.array([0.004, 0.005, 0.010])
     if condition == "rain":
         return np.broadcast_to(np.array([0.70, 0.72, 0.75]) * (0.8 + 0.3 * el), ray.shape).copy()
@@ -88,17 +109,23 @@ def _irradiance(P: np.ndarray, n: np.ndarray, c: np.ndarray, lamps: np.ndarray, 
 def prepare(scene: Scene, opts: dict, conditions) -> None:
     """Precompute what every image of these conditions shares (the lamps' lightmaps), so
     that forked render workers inherit it instead of each computing it."""
-    if {"night", "dusk"} & set(conditions):
+    if {"night", "dusk", "lowlight"} & set(conditions):
         lightmaps(scene, opts, [True] * len(scene.lamps))
+
+
+MAX_CACHED_SUMS = 2  # lamp sets kept summed: night's and dusk's (every lamp on) are one set; the
+# photon-limited night draws a set per image, which would otherwise keep a lightmap per image
 
 
 def lightmaps(scene: Scene, opts: dict, lamps_on) -> list[np.ndarray]:
     """Per quad, the irradiance of the lamps that are on, on a LIGHTMAP_M grid over
-    (u, v) ∈ [0, 1]² (nv × nu float32). Cached on the scene: per-lamp layers once, sums per set."""
+    (u, v) ∈ [0, 1]² (nv × nu float32). Cached on the scene: per-lamp layers once, the
+    last MAX_CACHED_SUMS sums per set."""
     cache = scene.cache.setdefault(("lamps", opts["night_lamp_radius_m"]), {})
+    sums = cache.setdefault("sums", {})
     key = tuple(bool(b) for b in lamps_on)
-    if key in cache:
-        return cache[key]
+    if key in sums:
+        return sums[key]
     if "layers" not in cache:
         grids, pts, nrm = [], [], []
         for o, e1, e2, n in zip(scene.origin, scene.e1, scene.e2, scene.normal):
@@ -117,7 +144,9 @@ def lightmaps(scene: Scene, opts: dict, lamps_on) -> list[np.ndarray]:
     for nv, nu in cache["grids"]:
         maps.append(total[k:k + nv * nu].reshape(nv, nu))
         k += nv * nu
-    cache[key] = maps
+    if len(sums) >= MAX_CACHED_SUMS:
+        sums.pop(next(iter(sums)))
+    sums[key] = maps
     return maps
 
 
@@ -169,10 +198,19 @@ def radiance(scene: Scene, s: rd.Samples, params: dict, opts: dict, shadow: rd.S
         E += np.float32(0.1 * sky_e) * (np.float32(0.5) - np.float32(0.5) * nz)  # light bounced off the ground
         out[hit] = alb * E
         if cond == "dusk":
-            _add_night_lights(out, scene, s, hit, alb, kind, params, opts, scale=opts["dusk_lights"])
+            scale = opts["dusk_lights"]
+            _add_night_lights(out, scene, s, hit, alb, kind, params, opts, opts["night_lamp_strength"] * scale,
+                              opts["night_window_strength"] * scale, scale, opts["night_lamp_color"])
     elif cond == "night":
         out[hit] = alb * f32(opts["night_ambient"] * np.asarray(opts["night_ambient_color"]))
-        _add_night_lights(out, scene, s, hit, alb, kind, params, opts, scale=1.0)
+        _add_night_lights(out, scene, s, hit, alb, kind, params, opts, opts["night_lamp_strength"],
+                          opts["night_window_strength"], 1.0, opts["night_lamp_color"])
+    elif cond == "lowlight":
+        out[hit] = alb * f32(opts["lowlight_ambient"] * np.asarray(opts["night_ambient_color"]))
+        # strength such that the ground at a lamp's foot gets `lamp_daylight` of daylight
+        strength = params["lamp_daylight"] * daylight(opts) / lamp_foot_factor(scene, opts)
+        _add_night_lights(out, scene, s, hit, alb, kind, params, opts, strength, opts["lowlight_window_strength"],
+                          opts["lowlight_window_strength"], opts["lowlight_lamp_color"])
     elif cond in ("rain", "snow"):
         amb = f32([0.85, 0.88, 0.92]) * np.float32(0.75 if cond == "rain" else 0.9)
         if cond == "snow":  # snow settles on surfaces facing up, patchy
@@ -200,16 +238,18 @@ def radiance(scene: Scene, s: rd.Samples, params: dict, opts: dict, shadow: rd.S
     return out
 
 
-def _add_night_lights(out, scene, s, hit, alb, kind, params, opts, scale: float):
-    lamp_col = np.asarray(opts["night_lamp_color"], np.float32)
-    E = _lamps(scene, s, params, opts, opts["night_lamp_strength"] * scale)[hit]
+def _add_night_lights(out, scene, s, hit, alb, kind, params, opts, lamp_strength: float, window_strength: float,
+                      head_strength: float, lamp_color):
+    """Lamp light (its lamps on: params['lamps_on']), lit windows and glowing lamp heads."""
+    lamp_col = np.asarray(lamp_color, np.float32)
+    E = _lamps(scene, s, params, opts, lamp_strength)[hit]
     out[hit] += alb * (E[:, None] * lamp_col)
     heads = kind == KIND["lamp_head"]
     em = s.emission[hit]
     # lit windows glow with the colours of their interiors, warm light; lamp heads with the lamp's
-    win = em * ~heads * np.float32(opts["night_window_strength"] * scale * 4.0)
+    win = em * ~heads * np.float32(window_strength * 4.0)
     out[hit] += win[:, None] * alb * np.array([1.0, 0.85, 0.6], np.float32)
-    out[hit] += (em * heads * np.float32(4.0 * scale))[:, None] * lamp_col
+    out[hit] += (em * heads * np.float32(4.0 * head_strength))[:, None] * lamp_col
 
 
 # linear (16-bit) -> 8-bit sRGB in one table lookup
@@ -278,7 +318,9 @@ SENSOR = {  # exposure key for auto exposure (None = fixed), full well, read noi
     "dusk": ("dusk_full_well", "night_read_noise", None),
     "rain": ("day_full_well", "day_read_noise", None),
     "snow": ("day_full_well", "day_read_noise", None),
+    "lowlight": ("lowlight_full_well", "lowlight_read_noise", None),  # blur drawn per image
 }
+FIXED_EXPOSURE = {"night": "night_exposure", "lowlight": "lowlight_exposure"}  # the others expose automatically
 AUTO_KEY = {"day": 0.18, "dusk": 0.10, "rain": 0.16, "snow": 0.22}
 
 
@@ -295,12 +337,13 @@ def photograph(scene: Scene, camera: Camera, pose: Pose, params: dict, opts: dic
     L = rd.resolve(s, radiance(scene, s, params, opts, shadow), camera.width, camera.height)
     L = _overlay_weather(L, cond, opts, rng)
     fw, rn, blur = SENSOR[cond]
-    if cond == "night":
-        exposure = opts["night_exposure"]
+    if cond in FIXED_EXPOSURE:
+        exposure = opts[FIXED_EXPOSURE[cond]]
     else:  # auto exposure: scene key (log-average luminance) -> AUTO_KEY
         lum = rd.rowdot(L.reshape(-1, 3), LUMA)
         exposure = AUTO_KEY[cond] / float(np.exp(np.mean(np.log(lum + 1e-4))))
     exposure *= 2.0 ** params["exposure_ev"]
     params["exposure"] = float(exposure)
-    img = sensor(L, exposure, float(opts[fw]), float(opts[rn]), float(opts[blur]) if blur else 0.0, rng)
+    blur_sigma = params.get("blur_sigma_px", float(opts[blur]) if blur else 0.0)
+    img = sensor(L, exposure, float(opts[fw]), float(opts[rn]), blur_sigma, rng)
     return img, depth

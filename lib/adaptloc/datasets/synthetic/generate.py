@@ -39,6 +39,12 @@ log = logging.getLogger("adaptloc")
 QUERY_CAMERA = "synthphone"
 # independent random streams (SeedSequence keys), so e.g. adding dusk queries never moves a night one
 STREAM_SCENE, STREAM_LIT, STREAM_REFERENCE, STREAM_QUERY, STREAM_IMAGE = range(5)
+# Conditions whose images draw their noise by their place in the task list (references, day,
+# night: the first ones, whose places do not depend on the others); every later condition
+# draws it by (condition, number), so that its images are the same whichever other
+# conditions a dataset renders.
+NOISE_BY_PLACE = ("day", "night")
+JPEG_QUALITY = {"lowlight": "lowlight_jpeg_quality"}  # the others: jpeg_quality
 
 _WORK: dict = {}  # read-only state shared with forked render workers
 
@@ -79,6 +85,7 @@ def _generate(root: Path, opts: dict) -> Path:
         poses, _, best = sample_views(rng(STREAM_QUERY, ci), scene, query_cam, n, opts, refs=ref_probes)
         overlaps[cond] = float(np.mean(best))
         tasks += [(f"query/{cond}/{QUERY_CAMERA}/{cond}_{i + 1:04d}.jpg", cond, query_cam, p) for i, p in enumerate(poses)]
+    noise_keys = [noise_key(i, name, cond) for i, (name, cond, _, _) in enumerate(tasks)]
     t_setup = time.perf_counter() - t0
     log.info("synthetic: scene and %d views ready in %.1f s (mean best query overlap %s)", len(tasks), t_setup,
              {k: round(v, 2) for k, v in overlaps.items()})
@@ -89,7 +96,7 @@ def _generate(root: Path, opts: dict) -> Path:
     tmp.mkdir()
     try:
         cd.prepare(scene, opts, {c for _, c, _, _ in tasks})
-        params = _render_all(scene, opts, tasks, tmp)
+        params = _render_all(scene, opts, tasks, noise_keys, tmp)
         _write_layout(tmp, scene, opts, tasks, params, ref_cam)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -106,15 +113,25 @@ def _generate(root: Path, opts: dict) -> Path:
     return root
 
 
-def render_view(index: int, name: str, condition: str, camera: Camera, pose: Pose, out: Path) -> dict:
-    """Render task `index` and write its JPEG and depth map under `out`; returns its parameters."""
+def noise_key(index: int, name: str, condition: str) -> tuple[int, ...]:
+    """The key of an image's own random stream (its condition's parameters and sensor
+    noise): its place `index` in the task list for NOISE_BY_PLACE, else (condition, number)."""
+    if condition in NOISE_BY_PLACE:
+        return (index,)
+    return (cd.CONDITIONS.index(condition), int(Path(name).stem.rsplit("_", 1)[1]))
+
+
+def render_view(key: tuple[int, ...], name: str, condition: str, camera: Camera, pose: Pose, out: Path) -> dict:
+    """Render one image (its random stream keyed by `key`: noise_key) and write its JPEG and
+    depth map under `out`; returns its parameters."""
     scene, opts = _WORK["scene"], _WORK["opts"]
-    rng = np.random.default_rng([opts["seed"], STREAM_IMAGE, index])
+    rng = np.random.default_rng([opts["seed"], STREAM_IMAGE, *key])
     params = cd.sample_params(condition, opts, rng, len(scene.lamps))
     img, depth = cd.photograph(scene, camera, pose, params, opts, rng)
     path = out / "images_upright" / name
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, opts["jpeg_quality"]]):
+    quality = opts[JPEG_QUALITY.get(condition, "jpeg_quality")]
+    if not cv2.imwrite(str(path), img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality]):
         raise OSError(f"could not write {path}")
     dpath = out / "depth" / Path(name).with_suffix(".npy")
     dpath.parent.mkdir(parents=True, exist_ok=True)
@@ -127,10 +144,10 @@ def _task(args):
     return render_view(*args)
 
 
-def _render_all(scene, opts, tasks, out: Path) -> list[dict]:
+def _render_all(scene, opts, tasks, noise_keys, out: Path) -> list[dict]:
     workers = opts["workers"] or len(os.sched_getaffinity(0))
     _WORK.update(scene=scene, opts=opts)
-    jobs = [(i, name, cond, cam, pose, out) for i, (name, cond, cam, pose) in enumerate(tasks)]
+    jobs = [(key, name, cond, cam, pose, out) for key, (name, cond, cam, pose) in zip(noise_keys, tasks)]
     bar = tqdm(total=len(jobs), desc="rendering synthetic images", unit="img")
     try:
         if workers <= 1 or len(jobs) < 4:

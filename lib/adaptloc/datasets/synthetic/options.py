@@ -27,6 +27,7 @@ SPEC: dict[str, tuple] = {
     "num_dusk_queries": ("int", 0, 0, 100000, "dusk queries"),
     "num_rain_queries": ("int", 0, 0, 100000, "rain queries"),
     "num_snow_queries": ("int", 0, 0, 100000, "snow queries"),
+    "num_lowlight_queries": ("int", 0, 0, 100000, "photon-limited night queries"),
     "workers": ("int", None, 1, 256, "render processes (null: all available CPUs); output does not depend on it"),
     "jpeg_quality": ("int", 95, 1, 100, "cv2 JPEG quality of every image"),
     # rendering
@@ -85,11 +86,57 @@ SPEC: dict[str, tuple] = {
     "snow_cover": ("float", 0.85, 0.0, 1.0, "snow cover on upward-facing surfaces"),
     "snow_visibility_m": ("float", 80.0, 1.0, 1e5, "haze distance in snow"),
     "snow_flakes": ("int", 600, 0, 100000, "snow flakes per 640x480 image"),
+    # photon-limited night: a phone at very low light (docs/design.md, "Synthetic benchmark")
+    "lowlight_exposure": ("float", 0.05, 1e-4, 10.0,
+                          "fixed exposure: 3 % of the day's median auto exposure (1.7 on the demo's scene)"),
+    "lowlight_full_well": ("float", 1000.0, 1.0, 60000.0,
+                           "electrons at full scale: a 1 um phone pixel's ~5,000 e- well at ~5x ISO gain"),
+    "lowlight_read_noise": ("float", 2.0, 0.0, 1000.0, "read noise (electrons): phone CMOS sensors 1-3 e- at high gain"),
+    "lowlight_lamp_daylight_min": ("float", 0.15, 0.0, 10.0,
+                                   "lowest irradiance at a lamp's foot, as a share of daylight (drawn per image)"),
+    "lowlight_lamp_daylight_max": ("float", 0.5, 0.0, 10.0, "highest irradiance at a lamp's foot, as a share of daylight"),
+    "lowlight_lamps_on_fraction": ("float", 0.4, 0.0, 1.0, "share of lamps lit in each image: a few pools of light"),
+    "lowlight_lamp_color": ("color", [1.0, 0.62, 0.32], None, None,
+                            "linear RGB of warm lamps (~2,700 K) with no white balance: the warm cast"),
+    "lowlight_ambient": ("float", 0.02, 0.0, 10.0, "faint ambient (sky glow), half the night's"),
+    "lowlight_window_strength": ("float", 0.3, 0.0, 100.0, "brightness of lit windows"),
+    "lowlight_blur_min_px": ("float", 0.5, 0.0, 10.0,
+                             "lowest Gaussian blur (pixels; drawn per image): optics and hand shake at long exposure"),
+    "lowlight_blur_max_px": ("float", 1.5, 0.0, 10.0, "highest Gaussian blur (pixels)"),
+    "lowlight_jpeg_quality": ("int", 85, 1, 100, "JPEG quality: the low end of phones' 85-95"),
 }
 
 
 def defaults() -> dict:
     return {k: (list(v[1]) if isinstance(v[1], list) else v[1]) for k, v in SPEC.items()}
+
+
+def rendered_conditions(options: dict | None) -> list[str]:
+    """The query conditions a dataset with these options renders (a count above 0, given
+    or from its preset), in the generator's order."""
+    from .conditions import CONDITIONS
+
+    options = dict(options or {})
+    preset = PRESETS.get(options.get("preset") or "default", {})
+    count = lambda c: options.get(f"num_{c}_queries") if options.get(f"num_{c}_queries") is not None \
+        else preset.get(f"num_{c}_queries", SPEC[f"num_{c}_queries"][1])  # noqa: E731
+    return [c for c in CONDITIONS if count(c)]
+
+
+def check_target_conditions(name: str, target_conditions: list[str], options: dict | None) -> None:
+    """Before any job: every target condition of a synthetic dataset must be one it renders."""
+    from .conditions import CONDITIONS
+
+    rendered = rendered_conditions(options)
+    unknown = [c for c in target_conditions if c not in CONDITIONS]
+    if unknown:
+        raise ValueError(f"datasets.{name}.target_conditions: the synthetic generator renders no condition {unknown}; "
+                         f"it renders {', '.join(c for c in CONDITIONS if c != 'day')}")
+    absent = [c for c in target_conditions if c not in rendered]
+    if absent:
+        raise ValueError(f"datasets.{name}.target_conditions: {absent} are not rendered (no queries); set "
+                         + ", ".join(f"datasets.{name}.synthetic.num_{c}_queries" for c in absent)
+                         + f" above 0 (rendered now: {', '.join(rendered)})")
 
 
 def resolve(options: dict | None) -> dict:
@@ -135,8 +182,11 @@ def resolve(options: dict | None) -> dict:
             out[name] = list(v)
         if typ in ("int", "float") and ((lo is not None and v < lo) or (hi is not None and v > hi)):
             raise ValueError(f"option {name} = {v} is out of range [{lo}, {hi}]")
-    if out["day_sun_elevation_min_deg"] > out["day_sun_elevation_max_deg"]:
-        raise ValueError("day_sun_elevation_min_deg must not exceed day_sun_elevation_max_deg")
+    for low, high in (("day_sun_elevation_min_deg", "day_sun_elevation_max_deg"),
+                      ("lowlight_lamp_daylight_min", "lowlight_lamp_daylight_max"),
+                      ("lowlight_blur_min_px", "lowlight_blur_max_px")):
+        if out[low] > out[high]:
+            raise ValueError(f"{low} must not exceed {high}")
     return out
 
 
