@@ -34,6 +34,11 @@ include: "workflow/rules/online.smk"
 include: "workflow/rules/shards.smk"
 
 
+# Each rule's own threads, which its jobs compute with whatever share of --cores they are
+# granted: the same bits at --cores 1 as at 8 (adaptloc.reproducibility.job_threads).
+adaptloc.reproducibility.declare_threads({r.name: r.resources["_cores"] for r in workflow.rules})
+
+
 # Rules that take seconds (the manifests, whose fingerprints the Snakemake process computes
 # anyway, the split, the pose-based reference pairs, scoring, tables, reports) run in the
 # Snakemake process itself when jobs go to a cluster: a batch job would wait in the queue

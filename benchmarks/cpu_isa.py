@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from adaptloc.reproducibility import CONTROLS, DEFAULT_THREADS
+from adaptloc.reproducibility import DEFAULT_THREADS, VARIABLES, environment
 
 HERE = Path(__file__).resolve().parent
 CASES = ("xfeat", "sift", "matching", "localization", "training-reuse")
 
 
 def run_case(case: str, isa: str, rate: dict) -> list[dict]:
-    env = ({k: v for k, v in os.environ.items() if k not in CONTROLS["avx2"]} | CONTROLS[isa] | DEFAULT_THREADS
+    env = ({k: v for k, v in os.environ.items() if k not in VARIABLES} | environment(isa) | DEFAULT_THREADS
            | {"ADAPTLOC_CPU_ISA": isa})
     r = subprocess.run([sys.executable, HERE / "stages.py", "--one", case, "--rate", json.dumps(rate)],
                        capture_output=True, text=True, env=env)
