@@ -66,7 +66,7 @@ def main():
     work.mkdir(parents=True, exist_ok=True)
     config = yaml.safe_load((PROJECT / "config.yaml").read_text())
     base = work / "config.yaml"
-    base.write_text(yaml.safe_dump(config))
+    base.write_text(yaml.safe_dump(config, sort_keys=False))  # the config's own order: the methods' rows
     rows = []
     try:
         seconds, jobs = run(work, base, args.cores)
@@ -78,7 +78,7 @@ def main():
         old = config["methods"]["finetune"]["losses"]["corres"]
         config["methods"]["finetune"]["losses"]["corres"] = old / 2
         changed = work / "changed.yaml"
-        changed.write_text(yaml.safe_dump(config))
+        changed.write_text(yaml.safe_dump(config, sort_keys=False))
         seconds, jobs = run(work, changed, args.cores)
         rows.append(dict(run=f"after methods.finetune.losses.corres {old} → {old / 2}", jobs=jobs, seconds=seconds))
         print(f"rerun after one weight change: {seconds:.0f} s, {jobs} jobs ({seconds / rows[0]['seconds']:.1%})", flush=True)

@@ -7,25 +7,24 @@ A table's place in a document is a pair of markers naming the report it comes fr
     <!-- /run table -->
 
     python benchmarks/run_tables.py write README.md docs/results.md   # every table from its report
-    python benchmarks/run_tables.py write README.md --commit 87af9f7  # the commit the run was made at
     python benchmarks/run_tables.py check                             # README.md's tables against the reports
     python benchmarks/run_tables.py check --report /elsewhere/results/demo/report/recall.md
 
-`write` copies each report's tables (the report's note on the machine is left out) under a
-line saying when the report was written, at which commit (`--commit`, else the checkout's)
-and on which machine (this one: run it where the run was made). `check` says whether a report agrees with
-the document's table, row for row: exit 0 when every table agrees, 1 with the rows that
-differ; `--report` compares another run's report with the table of the report of the same
-name (`make demo` runs `check` after printing its table).
+`write` copies each report's tables (its notes left out) under a line saying when the
+report was written and how its numbers were made: the report's own "Made with" line,
+which it read from the files the numbers come from (commit, cpu_isa, CPU, device;
+adaptloc.provenance), not this checkout's. `check` says whether a report agrees with the
+document's table row for row: exit 0 when every table agrees (rows in another order are
+the same table, and it says so), 1 naming the rows that differ, 2 when there is nothing to
+compare (`--report` names no file, or a report no table of the document comes from);
+`--report` compares another run's report with the table of the report of the same name
+(`make demo` runs `check` after printing its table).
 """
 from __future__ import annotations
 
 import argparse
 import datetime
-import os
-import platform
 import re
-import subprocess
 import sys
 from pathlib import Path
 
@@ -33,32 +32,23 @@ PROJECT = Path(__file__).resolve().parents[1]
 BEGIN = re.compile(r"^<!-- run table: (\S+) \(written by benchmarks/run_tables.py; do not edit\) -->$")
 END = "<!-- /run table -->"
 STAMP = "Written from `"
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def commit() -> str:
-    try:
-        out = subprocess.run(["git", "-C", str(PROJECT), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "-C", str(PROJECT), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
-        return out.stdout.strip() + (" with local changes" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown commit"
+MADE = "Made with: "  # the report's line of how its numbers were made (adaptloc.provenance)
+NOTHING = 2  # check's exit status when there is nothing to compare
 
 
 def report_lines(report: Path) -> list[str]:
-    """The report's tables and their headings, without its note on the machine."""
+    """The report's tables and their headings, without its notes and its made-with line."""
     if not report.exists():
         sys.exit(f"{report}: no such report; make it first (e.g. `make demo` writes results/demo/report/recall.md)")
-    return _strip(line for line in report.read_text().splitlines() if not line.startswith("Note:"))
+    return _strip(line for line in report.read_text().splitlines() if not line.startswith(("Note:", MADE)))
+
+
+def made_with(report: Path) -> str:
+    """How the report's numbers were made, from its own made-with line."""
+    for line in report.read_text().splitlines():
+        if line.startswith(MADE):
+            return "made with " + line[len(MADE):].rstrip(".")
+    return "made with: not recorded (a report of an older version)"
 
 
 def blocks(doc: Path) -> list[tuple[int, int, str]]:
@@ -76,39 +66,47 @@ def blocks(doc: Path) -> list[tuple[int, int, str]]:
     return out
 
 
-def write(doc: Path, made_at: str | None = None) -> None:
-    from adaptloc.config import load_config
-
+def write(doc: Path) -> None:
     lines = doc.read_text().splitlines()
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     for start, end, report in reversed(blocks(doc)):
         path = PROJECT / report
         if not path.exists():
             print(f"{doc}: no {report} yet; its table is left as it was")
             continue
-        made = datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()
-        stamp = (f"{STAMP}{report}` of {made}, commit {made_at or commit()}, {cpu_model()}, {cores} cores, "
-                 f"cpu_isa {load_config()['cpu_isa']}:")
+        day = datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()
+        stamp = f"{STAMP}{report}` of {day}, {made_with(path)}:"
         lines[start + 1:end] = [stamp, "", *report_lines(path)]
         print(f"{doc}: table from {report}")
     doc.write_text("\n".join(lines) + "\n")
 
 
 def check(doc: Path, other: Path | None) -> int:
-    lines, status = doc.read_text().splitlines(), 0
+    if other is not None and not other.is_file():
+        print(f"{other}: no such report; give the path of a run's report (e.g. /elsewhere/results/demo/report/recall.md)")
+        return NOTHING
+    lines, status, compared = doc.read_text().splitlines(), 0, 0
     for start, end, report in blocks(doc):
         if other is not None and Path(report).parts[-3:] != other.parts[-3:]:  # e.g. demo/report/recall.md
             continue
+        compared += 1
         run = other or PROJECT / report
         ours = report_lines(run)
         theirs = _strip(line for line in lines[start + 1:end] if not line.startswith(STAMP))
         if ours == theirs:
             print(f"{run} agrees with {doc.name}'s table, row for row.")
             continue
+        if sorted(ours) == sorted(theirs):
+            print(f"{run} agrees with {doc.name}'s table: the same rows, in another order (the config lists the methods "
+                  "in another order).")
+            continue
         status = 1
         print(f"{run} DIFFERS from {doc.name}'s table:")
         print("\n".join([f"  {doc.name}: {line}" for line in theirs if line not in ours]
                         + [f"  this run: {line}" for line in ours if line not in theirs]))
+    if not compared:
+        names = sorted({Path(r).parts[-3:] and "/".join(Path(r).parts[-3:]) for _, _, r in blocks(doc)})
+        print(f"{other}: {doc.name} has no table from a report of this name; its tables come from {', '.join(names)}")
+        return NOTHING
     return status
 
 
@@ -126,11 +124,10 @@ def main():
     ap.add_argument("action", choices=["write", "check"])
     ap.add_argument("docs", type=Path, nargs="*", default=[PROJECT / "README.md"])
     ap.add_argument("--report", type=Path, help="check: another run's report, against the table of the report of its name")
-    ap.add_argument("--commit", help="write: the commit the run was made at (default: the checkout's)")
     args = ap.parse_args()
     if args.action == "write":
         for doc in args.docs:
-            write(doc, args.commit)
+            write(doc)
     else:
         sys.exit(max(check(doc, args.report) for doc in args.docs))
 

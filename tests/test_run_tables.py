@@ -22,14 +22,17 @@ def run(*args):
 def test_a_table_is_written_from_its_report_and_checked_against_another_run(tmp_path):
     report = tmp_path / "results" / "demo" / "report" / "recall.md"
     report.parent.mkdir(parents=True)
-    report.write_text(TABLE + "\nNote: cpu_isa is native: numbers may differ.\n")
+    report.write_text(TABLE + "\nMade with: cpu_isa native, Some CPU (AVX512 kernels), device cpu, commit abc1234.\n"
+                      "\nNote: cpu_isa is native: numbers may differ.\n")
     doc = tmp_path / "README.md"
     doc.write_text(f"# Title\n\n<!-- run table: {report} (written by benchmarks/run_tables.py; do not edit) -->\n"
                    "an old typed table\n<!-- /run table -->\n\nAfter.\n")
     assert run("write", doc).returncode == 0
     text = doc.read_text()
     assert "an old typed table" not in text and "| ours | 88.0 / 88.0 / 88.0 | 69.5 / 76.0 / 81.5 |" in text
-    assert "Written from `" in text and "cpu_isa" in text and "Note:" not in text and text.endswith("After.\n")
+    # the stamp says how the run was made, from the report (not from this checkout's config: cpu_isa avx2)
+    assert "made with cpu_isa native, Some CPU (AVX512 kernels), device cpu, commit abc1234:" in text, text
+    assert "Note:" not in text and "Made with:" not in text and text.endswith("After.\n")
     assert run("check", doc).returncode == 0
 
     other = tmp_path / "elsewhere" / "demo" / "report" / "recall.md"
@@ -47,3 +50,35 @@ def test_a_document_without_a_run_table_says_where_it_goes(tmp_path):
     doc.write_text("no table\n")
     r = run("check", doc)
     assert r.returncode == 1 and "<!-- run table:" in r.stderr
+
+
+def test_check_says_when_there_is_nothing_to_compare(tmp_path):
+    report = tmp_path / "results" / "demo" / "report" / "recall.md"
+    report.parent.mkdir(parents=True)
+    report.write_text(TABLE)
+    doc = tmp_path / "README.md"
+    doc.write_text(f"<!-- run table: {report} (written by benchmarks/run_tables.py; do not edit) -->\n<!-- /run table -->\n")
+    assert run("write", doc).returncode == 0
+    missing = run("check", doc, "--report", tmp_path / "nowhere" / "demo" / "report" / "recall.md")
+    assert missing.returncode == 2 and "no such report" in missing.stdout
+    other = tmp_path / "elsewhere" / "dev" / "report" / "seeds.md"
+    other.parent.mkdir(parents=True)
+    other.write_text(TABLE)
+    unmatched = run("check", doc, "--report", other)
+    assert unmatched.returncode == 2 and "no table from a report of this name" in unmatched.stdout
+    assert "demo/report/recall.md" in unmatched.stdout
+
+
+def test_rows_in_another_order_are_the_same_table(tmp_path):
+    report = tmp_path / "results" / "demo" / "report" / "recall.md"
+    report.parent.mkdir(parents=True)
+    report.write_text(TABLE)
+    doc = tmp_path / "README.md"
+    doc.write_text(f"<!-- run table: {report} (written by benchmarks/run_tables.py; do not edit) -->\n<!-- /run table -->\n")
+    assert run("write", doc).returncode == 0
+    lines = TABLE.splitlines()
+    other = tmp_path / "elsewhere" / "demo" / "report" / "recall.md"
+    other.parent.mkdir(parents=True)
+    other.write_text("\n".join(lines[:4] + [lines[5], lines[4]]) + "\n")
+    r = run("check", doc, "--report", other)
+    assert r.returncode == 0 and "another order" in r.stdout, r.stdout

@@ -140,7 +140,9 @@ def test_a_checkpoint_of_another_trainable_part_names_the_file(setup, tmp_path):
     other = XFeatBackbone(trainable="block_fusion.2", device="cpu")
     with pytest.raises(training.CheckpointFileError, match=r"model.pt: its weights do not fit the xfeat part being adapted"):
         load_trainable(other, tmp_path / "model.pt")
-    assert load_trainable(backbone, tmp_path / "model.pt") == {"backbone": "xfeat", "step": 0}
+    meta = load_trainable(backbone, tmp_path / "model.pt")
+    assert set(meta.pop("made_with")) >= {"cpu_isa", "device", "commit"}  # how it was made (adaptloc.provenance)
+    assert meta == {"backbone": "xfeat", "step": 0}
 
 
 def test_finetune_twice_on_one_thread_gives_the_same_network(setup, tmp_path):

@@ -148,6 +148,9 @@ def fix_threads(threads: int) -> None:
     os.environ.update({k: str(threads) for k in DEFAULT_THREADS})  # for the libraries loaded later
     torch.set_num_threads(threads)
     threadpool_limits(threads)  # those loaded already
+    from .provenance import note_threads
+
+    note_threads(threads)
     logger.info("%d intra-op thread%s (torch, BLAS, OpenMP)", threads, "" if threads == 1 else "s")
     for warning in ignored_controls():
         logger.warning("%s", warning)

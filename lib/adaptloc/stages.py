@@ -411,10 +411,11 @@ def recall_table(*, inputs: list[Path], output: Path) -> Path:
     return write_csv(aggregate(inputs), output)
 
 
-def comparisons(*, errors: dict[str, list[Path]], pairs: list[list[str]], thresholds: list, table: Path,
-                markdown: Path) -> Path:
+def comparisons(*, errors: dict[str, list[Path]], pairs: list[list[str]], thresholds: list, made: list[Path],
+                table: Path, markdown: Path) -> Path:
     """Paired comparisons (adaptloc.comparison) of each (method, baseline) in `pairs` over
-    the same queries; `errors`: each method's errors.csv, one per training seed."""
+    the same queries; `errors`: each method's errors.csv, one per training seed; `made`:
+    the files their numbers come from (how they were made closes the Markdown)."""
     import pandas as pd
 
     from .comparison import compare, comparison_markdown
@@ -425,7 +426,7 @@ def comparisons(*, errors: dict[str, list[Path]], pairs: list[list[str]], thresh
     df = compare(runs, [tuple(p) for p in pairs], [tuple(t) for t in thresholds])
     write_csv(df, table)
     with atomic_write(markdown) as tmp:
-        tmp.write_text(comparison_markdown(df))
+        tmp.write_text(comparison_markdown(df) + made_lines(made))
     for row in df.itertuples():
         logger.info("%s vs %s, %s at (%g m, %g°): %+.1f points [%+.1f, %+.1f], %d gained, %d lost, p = %.2g", row.method,
                     row.baseline, row.condition, row.threshold_m, row.threshold_deg, row.difference, row.ci_low, row.ci_high,
@@ -433,8 +434,9 @@ def comparisons(*, errors: dict[str, list[Path]], pairs: list[list[str]], thresh
     return Path(table)
 
 
-def sweep_table(*, inputs: list[Path], columns: list[dict], sweep: str, table: Path, markdown: Path) -> Path:
-    """A sweep's points in one table (CSV and Markdown)."""
+def sweep_table(*, inputs: list[Path], columns: list[dict], made: list[Path], sweep: str, table: Path,
+                markdown: Path) -> Path:
+    """A sweep's points in one table (CSV and Markdown, with how its inputs were made)."""
     from .evaluation import write_csv
     from .io.files import atomic_write
     from .sweeps import SWEEP_KEYS, sweep_markdown
@@ -443,27 +445,34 @@ def sweep_table(*, inputs: list[Path], columns: list[dict], sweep: str, table: P
     df = points_table(list(zip(inputs, columns)))
     write_csv(df, table)
     with atomic_write(markdown) as tmp:
-        tmp.write_text(sweep_markdown(df, SWEEP_KEYS[sweep]))
+        tmp.write_text(sweep_markdown(df, SWEEP_KEYS[sweep]) + made_lines(made))
     return Path(table)
 
 
 # Report ---------------------------------------------------------------------------------------
 
-def report_recall(*, recall: Path, comparisons: Path, table: Path, bars: Path) -> Path:
-    """The recall table as Markdown, followed by the paired comparisons (and, where this
-    machine's numbers may differ from another's, why: adaptloc.reproducibility), and as bars."""
+def made_lines(made: list[Path]) -> str:
+    """A report's last lines: how the files its numbers come from were made and, where
+    they may differ from another machine's or were not all made alike, why
+    (adaptloc.provenance)."""
+    from .provenance import summarize
+
+    line, notes = summarize(made)
+    return f"\n{line}\n" + "".join(f"\nNote: {n}.\n" for n in notes)
+
+
+def report_recall(*, recall: Path, comparisons: Path, made: list[Path], table: Path, bars: Path) -> Path:
+    """The recall table as Markdown, followed by the paired comparisons and how the files
+    its numbers come from (`made`) were made, and as bars."""
     import pandas as pd
 
     from .comparison import comparison_markdown
     from .io.files import atomic_write
     from .report import recall_bars, recall_markdown
-    from .reproducibility import caveat
 
     df = pd.read_csv(recall)
-    note = caveat()
     with atomic_write(table) as tmp:
-        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons))
-                       + (f"\nNote: {note}.\n" if note else ""))
+        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons)) + made_lines(made))
     recall_bars(df, bars)
     return Path(table)
 
@@ -647,8 +656,8 @@ def online_rounds(*, stream: dict, acceptance: list[Path], logs: list[Path], mod
     return write_csv(table, output)
 
 
-def online_table(*, runs: list[dict], pairs: list[list[str]], rounds: list[Path], thresholds: list, table: Path,
-                 comparisons: Path, markdown: Path) -> Path:
+def online_table(*, runs: list[dict], pairs: list[list[str]], rounds: list[Path], made: list[Path], thresholds: list,
+                 table: Path, comparisons: Path, markdown: Path) -> Path:
     """The online streams beside the methods they start from: recall (online.csv, the
     recall.csv columns with `scored` and `seed`), paired comparisons over the same queries
     and seeds (online_comparisons.csv), and the report (mean ± std over seeds, the paired
@@ -674,6 +683,7 @@ def online_table(*, runs: list[dict], pairs: list[list[str]], rounds: list[Path]
     for path in rounds:
         df = pd.read_csv(path)
         parts.append(f"\n### {df.stream.iloc[0]}\n\n" + _markdown_table(df.drop(columns="stream")))
+    parts.append(made_lines(made))
     with atomic_write(markdown) as tmp:
         tmp.write_text("\n".join(parts))
     return Path(table)

@@ -345,8 +345,10 @@ def matching_quality(backbone: Backbone, pairs: list[Pair], cache: TargetCache, 
 def save_trainable(path: Path, backbone_name: str, state: dict, meta: dict) -> None:
     """A checkpoint: the trainable part's state dict and `meta` (plain values only, so
     that it loads with weights_only=True), written through a temporary name."""
+    from .provenance import made_with
+
     with atomic_write(path) as tmp:
-        torch.save({"backbone": backbone_name, "state_dict": state, **meta}, tmp)
+        torch.save({"backbone": backbone_name, "state_dict": state, "made_with": made_with(), **meta}, tmp)
 
 
 def trainable_state(backbone: Backbone) -> dict[str, torch.Tensor]:

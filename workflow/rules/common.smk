@@ -244,6 +244,19 @@ def validation_features(w):
     return f"results/{w.dataset}/features/{w.method}-validation.h5"
 
 
+def made_of(dataset, method):
+    """The files a method's numbers come from, each recording how it was made
+    (adaptloc.provenance): its query features (the network and its device), matches and
+    localization."""
+    features = f"results/{dataset}/features/{method if METHODS[method]['losses'] else 'pretrained'}-queries.h5"
+    return [features, f"results/{dataset}/matches/{method}-queries.h5", f"results/{dataset}/{method}/localization.h5"]
+
+
+def report_made(w):
+    """The files the main table's numbers come from."""
+    return [path for m in MAIN_METHODS for path in made_of(w.dataset, m)]
+
+
 TRAINED = trained(MAIN_METHODS)
 # The adapted method shown beside the starting network in the qualitative figure.
 SHOWN = "ours" if "ours" in TRAINED else (TRAINED[0] if TRAINED else None)
@@ -273,6 +286,11 @@ def sweep_inputs(w):
     return [(f"results/{w.dataset}/{m}/recall.csv", columns) for m, columns in points]
 
 
+def sweep_made(w):
+    """The files a sweep's numbers come from: each point's chain (made_of)."""
+    return [path for recall, _ in sweep_inputs(w) for path in made_of(w.dataset, Path(recall).parent.name)]
+
+
 def sweep_columns(w):
     """Each point's recall.csv -> the columns it adds: a dict param (canonical), as
     training_logs; the table keeps the input's order."""
@@ -297,6 +315,11 @@ def seeds_comparison_errors(w):
     for point, columns in points:
         out.setdefault(columns.get("method", point), []).append(f"results/{w.dataset}/{point}/errors.csv")
     return out
+
+
+def errors_made(w, errors):
+    """The files the numbers of an errors dict come from (made_of each method's chain)."""
+    return [path for paths in errors(w).values() for e in paths for path in made_of(w.dataset, Path(e).parent.name)]
 
 
 def flat(errors):
@@ -410,6 +433,17 @@ def online_runs(w):
                          errors=f"results/{d}/{method}/errors.csv"))
     # In one order whatever the config's (a list param): streams, then starts, by name and seed.
     return sorted(runs, key=lambda r: (r["scored"] == "start", r["label"], r["scored"], -1 if r["seed"] is None else r["seed"]))
+
+
+def online_made(w):
+    """The files the online table's numbers come from: every batch's features and
+    localization, and the start methods' chains (made_of)."""
+    out = []
+    for s in STREAMS[w.dataset]:
+        for batch in [*(f"round{r}" for r in range(1, ONLINE["rounds"] + 1)), "after"]:
+            out += [f"results/{w.dataset}/online/{s}/{batch}/{f}" for f in ("features.h5", "localization.h5")]
+    starts = {r["recall"] for r in online_runs(w)} - {r["recall"] for r in online_runs(w) if "/online/" in r["recall"]}
+    return out + [path for recall in sorted(starts) for path in made_of(w.dataset, Path(recall).parent.name)]
 
 
 def online_pairs(w):

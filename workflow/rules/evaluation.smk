@@ -79,6 +79,7 @@ rule recall_table:
 rule comparisons:
     input:
         flat(comparison_errors),
+        made=lambda w: errors_made(w, comparison_errors),
     output:
         table=report("results/{dataset}/comparisons.csv", caption="../report/comparisons.rst", category="Recall"),
         markdown="results/{dataset}/report/comparisons.md",
@@ -99,6 +100,7 @@ rule comparisons:
 use rule comparisons as comparisons_seeds with:
     input:
         flat(seeds_comparison_errors),
+        made=lambda w: errors_made(w, seeds_comparison_errors),
     output:
         table=report("results/{dataset}/seeds_comparisons.csv", caption="../report/comparisons.rst", category="Sweeps"),
         markdown="results/{dataset}/report/seeds_comparisons.md",
@@ -112,7 +114,8 @@ use rule comparisons as comparisons_seeds with:
 
 rule sweep_table:
     input:
-        lambda w: [path for path, _ in sweep_inputs(w)],
+        recall=lambda w: [path for path, _ in sweep_inputs(w)],
+        made=sweep_made,
     output:
         table=report("results/{dataset}/{sweep}.csv", caption="../report/sweep.rst", category="Sweeps"),
         markdown=report("results/{dataset}/report/{sweep}.md", caption="../report/sweep.rst", category="Sweeps"),

@@ -223,6 +223,7 @@ rule online_table:
     input:
         runs=lambda w: [r[k] for r in online_runs(w) for k in ("recall", "errors")],
         rounds=lambda w: [f"results/{w.dataset}/online/{s}/rounds.csv" for s in STREAMS[w.dataset]],
+        made=online_made,
     output:
         table=report("results/{dataset}/online.csv", caption="../report/online.rst", category="Online"),
         comparisons="results/{dataset}/online_comparisons.csv",

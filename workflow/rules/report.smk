@@ -5,6 +5,7 @@ rule report_recall:
     input:
         recall="results/{dataset}/recall.csv",
         comparisons="results/{dataset}/comparisons.csv",
+        made=report_made,
     output:
         table=report("results/{dataset}/report/recall.md", caption="../report/recall_table.rst", category="Recall"),
         bars=report("results/{dataset}/report/recall.png", caption="../report/recall_bars.rst", category="Recall"),

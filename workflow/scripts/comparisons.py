@@ -4,4 +4,5 @@ from adaptloc.stages import comparisons
 
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    comparisons(errors=p.errors, pairs=p.pairs, thresholds=p.thresholds, table=o.table, markdown=o.markdown)
+    comparisons(errors=p.errors, pairs=p.pairs, thresholds=p.thresholds, made=list(i.made), table=o.table,
+                markdown=o.markdown)

@@ -4,5 +4,5 @@ from adaptloc.stages import online_table
 
 p, o = snakemake.params, snakemake.output
 with log_to_file(snakemake.log[0]):
-    online_table(runs=p.runs, pairs=p.pairs, rounds=list(snakemake.input.rounds), thresholds=p.thresholds, table=o.table,
-                 comparisons=o.comparisons, markdown=o.markdown)
+    online_table(runs=p.runs, pairs=p.pairs, rounds=list(snakemake.input.rounds), made=list(snakemake.input.made),
+                 thresholds=p.thresholds, table=o.table, comparisons=o.comparisons, markdown=o.markdown)

@@ -118,7 +118,10 @@ class Backbone(nn.Module, ABC):
 
 
 def resolve_device(device: str) -> torch.device:
-    """'auto' picks CUDA when present, else CPU."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
+    """'auto' picks CUDA when present, else CPU (noted in what this process writes:
+    adaptloc.provenance)."""
+    from ..provenance import note_device
+
+    resolved = torch.device("cuda" if torch.cuda.is_available() else "cpu") if device == "auto" else torch.device(device)
+    note_device(resolved)
+    return resolved

@@ -46,9 +46,14 @@ def open_h5(path: Path | str, mode: str = "r"):
 @contextlib.contextmanager
 def atomic_h5(path: Path | str, attrs: dict | None = None):
     """Write an HDF5 file under a temporary name and rename it on success, so a failed or
-    interrupted stage never leaves a half-written output."""
+    interrupted stage never leaves a half-written output. Its attributes say what made it
+    (`attrs`) and how (`made_with`, adaptloc.provenance; a gather passes its shards')."""
+    from ..provenance import made_with
+
     with atomic_write(path) as tmp, h5py.File(tmp, "w") as f:
-        set_attrs(f, attrs or {})
+        attrs = dict(attrs or {})
+        attrs.setdefault("made_with", made_with())
+        set_attrs(f, attrs)
         yield f
 
 
