@@ -56,19 +56,50 @@ def test_mostly_wrong_positions_too_few_or_on_a_line_are_refused(tmp_path):
     noise = {n: w + rng.uniform(-50, 50, 3) for n, w in world.items()}
     with pytest.raises(DatasetError, match="positions.txt: (only|no similarity)"):
         align_model(model, noise, tmp_path / "a1", tmp_path / "a1.csv", max_error=0.5, source="positions.txt")
-    with pytest.raises(DatasetError, match="positions for 2 registered images; aligning the model needs at least 3"):
+    with pytest.raises(DatasetError, match="positions for 2 registered images; aligning the model needs at least 4"):
         align_model(model, dict(list(world.items())[:2], **{"nope.jpg": np.zeros(3)}), tmp_path / "a2", tmp_path / "a2.csv",
                     max_error=0.5, source="positions.txt")
     line = {n: np.array([float(i), 2.0 * i, 0.0]) for i, n in enumerate(world)}
-    with pytest.raises(DatasetError, match="lie on a line"):
+    with pytest.raises(DatasetError, match=r"lie within \S+ m .RMS. of a line"):
         align_model(model, line, tmp_path / "a3", tmp_path / "a3.csv", max_error=0.5, source="positions.txt")
     assert not (tmp_path / "a1").exists() and not (tmp_path / "a3").exists()
 
 
-def test_a_positions_file_names_its_bad_line(tmp_path):
+def test_three_positions_fit_exactly_and_are_refused(tmp_path):
+    """Three positions always fit a similarity, with nothing left to check it."""
+    model, world = mapped(tmp_path)
+    with pytest.raises(DatasetError, match="positions for 3 registered images; .* at least 4 .*fitted from 3"):
+        align_model(model, dict(list(world.items())[:3]), tmp_path / "a", tmp_path / "a.csv", max_error=0.5, source="p.txt")
+
+
+def test_positions_that_cannot_pin_the_alignment_are_refused(tmp_path):
+    model, world = mapped(tmp_path)
+    names = list(world)
+    # latitude and longitude read as metres: every camera "within 5 m" of any fit
+    degrees = {n: np.array([50.7753 + 1e-5 * w[1], 6.0839 + 1e-5 * w[0], 0.0]) for n, w in world.items()}
+    with pytest.raises(DatasetError, match="look like latitude and longitude in degrees"):
+        align_model(model, degrees, tmp_path / "a1", tmp_path / "a1.csv", max_error=5.0, source="p.txt")
+    # a 20 m courtyard measured with phone GPS (5 m): the gate passes every camera
+    with pytest.raises(DatasetError, match=r"spread .* m about their centre .RMS., too little for the residual gate of 5 m"):
+        align_model(model, world, tmp_path / "a2", tmp_path / "a2.csv", max_error=5.0, source="p.txt")
+    # nearly on a line: 10 cm off it, against a gate of 0.5 m
+    rng = np.random.default_rng(2)
+    line = {n: np.array([3.0 * i, 1.5 * i, 0.0]) + rng.normal(0, 0.1, 3) for i, n in enumerate(names)}
+    with pytest.raises(DatasetError, match=r"within 0\.\d+ m .RMS. of a line, less than the residual gate of 0.5 m"):
+        align_model(model, line, tmp_path / "a3", tmp_path / "a3.csv", max_error=0.5, source="p.txt")
+
+
+@pytest.mark.parametrize("bad, message", [
+    ("c.jpg 1 2", r"positions.txt:3: 'c.jpg 1 2' is not `name x y z`: give the photo's name"),
+    ("1 2 3", r"positions.txt:3: '1 2 3' is not `name x y z`: give the photo's name"),
+    ("c.jpg 1 two 3", r"positions.txt:3: 'c.jpg 1 two 3' is not `name x y z` with numbers"),
+    ("c.jpg 1 nan 3", r"positions.txt:3: 'c.jpg 1 nan 3': the coordinates must be finite"),
+    ("sub/a b.jpg 4 5 6", r"positions.txt:3: .*'sub/a b.jpg' has a position already on line 2"),
+])
+def test_a_positions_file_names_its_bad_line(tmp_path, bad, message):
     path = tmp_path / "positions.txt"
-    path.write_text("# name x y z\nsub/a b.jpg 1 2 3\nc.jpg 1 2\n")
-    with pytest.raises(DatasetError, match=r"positions.txt:3: 'c.jpg 1 2' is not `name x y z`"):
+    path.write_text(f"# name x y z\nsub/a b.jpg 1 2 3\n{bad}\n")
+    with pytest.raises(DatasetError, match=message):
         read_positions(path)
     path.write_text("# name x y z\nsub/a b.jpg 1 2 3\n")
     assert read_positions(path)["sub/a b.jpg"].tolist() == [1.0, 2.0, 3.0]
@@ -99,3 +130,26 @@ def test_gps_written_into_the_photos_exif_gives_their_local_metres(tmp_path):
     assert set(found) == {"a.jpg", "b.jpg", "c.jpg"}
     for name, enu in east_north_up.items():
         assert np.allclose(found[name], np.subtract(enu, east_north_up["a.jpg"]), atol=0.05), (name, found[name])
+
+
+def test_an_altitude_below_sea_level_keeps_its_sign(tmp_path):
+    """Pillow reads GPSAltitudeRef back as bytes (b'\\x01' below sea level), whatever was written."""
+    from adaptloc.alignment import below_sea_level
+
+    for name, (ref, alt) in {"a.jpg": (0, 10.0), "b.jpg": (1, 20.0)}.items():
+        exif = Image.Exif()
+        exif[ExifTags.IFD.GPSInfo] = {1: "N", 2: (31, 30, 0.0), 3: "E", 4: (35, 30, 0.0), 5: ref, 6: alt}
+        Image.new("RGB", (32, 24)).save(tmp_path / name, exif=exif)
+    found = exif_positions(tmp_path, ["a.jpg", "b.jpg"])
+    assert found["b.jpg"][2] - found["a.jpg"][2] == pytest.approx(-30.0, abs=0.05)  # -20 m against +10 m
+    assert below_sea_level(b"\x01") and below_sea_level(1) and not below_sea_level(b"\x00") and not below_sea_level(None)
+
+
+def test_exif_positions_about_a_given_origin(tmp_path):
+    """Ground truth beside EXIF positions is in a frame the user gives (datasets.*.enu_origin)."""
+    exif = Image.Exif()
+    exif[ExifTags.IFD.GPSInfo] = {1: "N", 2: (48, 51, 0.0), 3: "E", 4: (2, 21, 0.0), 5: 0, 6: 35.0}
+    Image.new("RGB", (32, 24)).save(tmp_path / "a.jpg", exif=exif)
+    assert np.allclose(exif_positions(tmp_path, ["a.jpg"])["a.jpg"], 0)
+    about = exif_positions(tmp_path, ["a.jpg"], origin=[48.85, 2.35, 30.0])["a.jpg"]
+    assert 0 < about[0] < 20 and 0 < about[1] < 20 and about[2] == pytest.approx(5.0, abs=0.05)

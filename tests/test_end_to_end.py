@@ -258,7 +258,7 @@ def test_a_place_with_its_colmap_model_localizes_as_the_aachen_adapter(run):
 
     config = yaml.safe_load(cfg.read_text())
     config["datasets"]["tinyplace"] = dict(
-        type="colmap", root="datasets/tinyplace", target_conditions=["night"],
+        type="colmap", root="datasets/tinyplace", target_conditions=["night"], reference_model_in_metres=True,
         split=dict(config["datasets"]["tiny"]["split"], file="tinyplace-split.txt"),
         cameras={"night/synthphone": " ".join(cameras.pop())})
     both = write_config(work / "with-place.yaml", config)

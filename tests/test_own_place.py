@@ -90,11 +90,24 @@ def test_photos_of_one_camera_share_their_intrinsics_in_mapping():
 
     phone, other = (Camera.from_tokens(line.split()) for line in ("SIMPLE_RADIAL 96 72 115.2 48 36 0", "SIMPLE_RADIAL 72 96 115.2 36 48 0"))
     a, b = View("reference/a.jpg", phone), View("reference/b.jpg", phone)
-    assert camera_key(a, "EXIF", True) == camera_key(b, "EXIF", True)
-    assert camera_key(a, "EXIF", True) != camera_key(View("reference/sub/c.jpg", phone), "EXIF", True)  # another folder
-    assert camera_key(a, "EXIF", True) != camera_key(View("reference/d.jpg", other), "EXIF", True)  # another size
-    assert camera_key(a, "EXIF", False) != camera_key(b, "EXIF", False)  # one camera per photo, when asked
+    exif = "EXIF: Apple iPhone 12"
+    assert camera_key(a, exif, True) == camera_key(b, exif, True)
+    assert camera_key(a, exif, True) != camera_key(View("reference/sub/c.jpg", phone), exif, True)  # another folder
+    assert camera_key(a, exif, True) != camera_key(View("reference/d.jpg", other), exif, True)  # another size
+    assert camera_key(a, exif, True) != camera_key(b, "EXIF: Google Pixel 7", True)  # another camera, the same focal
+    assert camera_key(a, exif, False) != camera_key(b, exif, False)  # one camera per photo, when asked
     assert camera_key(a, "config: reference", False) == camera_key(b, "config: reference", False)
+
+
+def test_photos_without_exif_of_one_size_do_not_share_intrinsics():
+    """A messenger's or a web page's copies (no EXIF) of one size may come from any camera."""
+    from adaptloc.camera import Camera
+    from adaptloc.datasets.colmap import NO_EXIF
+    from adaptloc.mapping import camera_key
+
+    phone = Camera.from_tokens("SIMPLE_RADIAL 96 72 115.2 48 36 0".split())
+    a, b = View("reference/a.jpg", phone), View("reference/b.jpg", phone)
+    assert camera_key(a, NO_EXIF, True) != camera_key(b, NO_EXIF, True)
 
 
 def test_too_few_reference_images_names_the_folder(tmp_path):
@@ -363,3 +376,42 @@ def test_dry_run_of_a_place_maps_it_first_unless_it_has_a_model(tmp_path):
     r = snakemake(tmp_path, cfg, "results/place/report/inliers.md")
     assert r.returncode == 0, r.stderr
     assert "rule mapping" not in r.stdout + r.stderr and "rule sfm:" in r.stdout + r.stderr
+
+
+def test_a_model_of_ones_own_is_aligned_to_positions_and_in_metres_only_when_said(tmp_path):
+    """Positions align one's own reference_model/ as they align a mapped one; without them
+    the model is in its own units (as COLMAP's mapper leaves it) unless the config says
+    it is in metres."""
+    root = tmp_path / "datasets" / "place"
+    write_place(root)
+    views = [View(v.name.split("/", 1)[1], v.camera, random_pose(np.random.default_rng(i)))
+             for i, v in enumerate(place(root).references)]
+    write_views_model(views, root / "reference_model")
+    (tmp_path / "positions.txt").write_text("r0.jpg 0 0 0\nr2.jpg 50 0 0\nsub/r1.jpg 0 50 0\n")
+    own = {"type": "colmap", "root": "datasets/place"}
+    aligned = write_config(tmp_path / "aligned.yaml", {"datasets": {"place": dict(own, positions=str(tmp_path / "positions.txt"))}})
+    r = snakemake(tmp_path, aligned, "results/place/recall.csv")
+    out = r.stdout + r.stderr
+    assert "input: results/place/manifest/reference.csv, datasets/place/reference_model" in out, out[-3000:]
+    assert "results/place/sfm/aligned" in out.split("rule sfm:")[1].split("output:")[0] and "rule mapping:" not in out
+    unknown = snakemake(tmp_path, write_config(tmp_path / "own.yaml", {"datasets": {"place": own}}), "results/place/recall.csv")
+    assert unknown.returncode == 0 and "model is in its own frame and units" in unknown.stdout + unknown.stderr
+    metres = write_config(tmp_path / "metres.yaml", {"datasets": {"place": dict(own, reference_model_in_metres=True)}})
+    r = snakemake(tmp_path, metres, "results/place/recall.csv")
+    assert r.returncode == 0 and "own frame and units" not in r.stdout + r.stderr and "rule align_model" not in r.stdout
+    both = write_config(tmp_path / "both.yaml", {"datasets": {"place": dict(own, reference_model_in_metres=True, positions="exif")}})
+    r = snakemake(tmp_path, both, "results/place/recall.csv")
+    assert r.returncode != 0 and "give one of the two" in r.stdout + r.stderr
+
+
+def test_ground_truth_beside_exif_positions_needs_the_frame_it_is_in(tmp_path):
+    root = tmp_path / "datasets" / "place"
+    write_place(root)
+    (root / "ground_truth").mkdir()
+    (root / "ground_truth" / "night.txt").write_text("n0.jpg 1 0 0 0 0 0 0\n")
+    exif = {"type": "colmap", "root": "datasets/place", "positions": "exif"}
+    r = snakemake(tmp_path, write_config(tmp_path / "exif.yaml", {"datasets": {"place": exif}}), "results/place/recall.csv")
+    out = r.stdout + r.stderr
+    assert r.returncode != 0 and "datasets.place.enu_origin" in out and "no ground truth can be written" in out
+    framed = write_config(tmp_path / "framed.yaml", {"datasets": {"place": dict(exif, enu_origin=[48.85, 2.35, 35.0])}})
+    assert snakemake(tmp_path, framed, "results/place/recall.csv").returncode == 0

@@ -58,12 +58,13 @@ def mapping_pairs(names: list[str], features_path: Path, *, exhaustive_max_image
 
 def camera_key(view: View, source: str, shared: bool) -> str:
     """Which images share one set of intrinsics in mapping: a configured folder's camera;
-    with `shared`, as COLMAP's image reader groups them, the photos of one folder with the
-    same size and the same prior (the same EXIF focal length, or none); else one camera
-    per image."""
+    with `shared`, the photos of one folder taken by one camera by their EXIF (the same
+    make and model, size and focal length); else, and for a photo without an EXIF focal
+    length (a messenger's or a web page's copy, whatever camera took it), one camera per
+    image."""
     if source.startswith("config"):
         return source
-    if not shared:
+    if not shared or not source.startswith("EXIF"):
         return view.name
     return f"{Path(view.name).parent}|{view.camera.to_line()}|{source}"
 
@@ -83,7 +84,7 @@ def _database(views, sources, prefix, features_path, matches_path, pairs, databa
             if key not in camera_ids:
                 camera_ids[key] = len(camera_ids) + 1
                 camera = pycolmap.Camera(camera_id=camera_ids[key], **view.camera.to_dict())
-                camera.has_prior_focal_length = source == "EXIF" or source.startswith("config")
+                camera.has_prior_focal_length = source.startswith(("EXIF", "config"))
                 rec.add_camera_with_trivial_rig(camera)
                 db.write_camera(camera, use_camera_id=True)
                 db.write_rig(rec.rig(camera_ids[key]), use_rig_id=True)

@@ -48,4 +48,9 @@ def units_per_metre(model: Path, assumed_median_depth: float) -> float:
     logger.info("%s is in its own units: its median depth %.4g units is taken as %g m (mapping.unaligned_median_depth), "
                 "so settings in metres apply as %.4g units a metre; align it (datasets.*.positions) to use metres",
                 model, depth, assumed_median_depth, depth / assumed_median_depth)
+    logger.warning("if the place's median depth is not about %g m, every setting in metres (pairs.depth_range, "
+                   "online.agreement) acts scaled by the true depth over %g m: for an indoor place of 3 m the agreement "
+                   "of 0.5 m acts as %.2g m (stricter) and pairs.depth_range shrinks alike, for a landmark of 100 m as "
+                   "%.2g m; set mapping.unaligned_median_depth to the place's, or align the model", assumed_median_depth,
+                   assumed_median_depth, 0.5 * 3 / assumed_median_depth, 0.5 * 100 / assumed_median_depth)
     return depth / assumed_median_depth

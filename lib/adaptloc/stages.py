@@ -147,16 +147,18 @@ def mapping(*, dataset: dict, features: Path, matches: Path, pairs: Path, option
                       shared_cameras=options["shared_cameras"], refine_given_cameras=options["refine_given_cameras"])
 
 
-def align_model(*, dataset: dict, model: Path, positions: str, max_error: float, output: Path, report: Path) -> Path:
-    """The mapped model in the world's frame and metres (adaptloc.alignment): aligned to the
-    positions of `positions` (a file of 'name x y z', or 'exif': the photos' GPS)."""
+def align_model(*, dataset: dict, model: Path, positions: str, origin: list[float] | None, max_error: float, output: Path,
+                report: Path) -> Path:
+    """The mapped (or one's own) model in the world's frame and metres
+    (adaptloc.alignment): aligned to the positions of `positions` (a file of 'name x y z',
+    or 'exif': the photos' GPS, east-north-up about `origin` or the first photo)."""
     from .alignment import align_model as align, exif_positions, read_positions
     from .datasets.colmap import REFERENCE
 
     ds = load_dataset(**dataset)
     names = [v.name for v in ds.references]
     if positions == "exif":
-        found = exif_positions(ds.image_root, names)
+        found = exif_positions(ds.image_root, names, origin)
         logger.info("EXIF GPS in %d of %d reference photos%s", len(found), len(names),
                     "" if len(found) == len(names) else f" (none in {len(names) - len(found)}: aligned on the others)")
         source = f"the EXIF GPS of {ds.image_root / REFERENCE}"

@@ -12,6 +12,7 @@ from adaptloc.online import check_stream_order, order_file, resolve_streams
 from adaptloc.io.colmap import has_model
 from adaptloc.shards import shard_names
 from adaptloc.comparison import default_pairs
+from adaptloc.alignment import check_place_frame
 from adaptloc.sweeps import SWEEPS, normalize_methods, sweep_methods, sweep_points, trained
 
 DATASETS = config["datasets"]
@@ -60,19 +61,29 @@ def scored(dataset):
     return all(ground_truth_expected(c["type"], c["root"], t) for t in c["target_conditions"])
 
 
-def place_model(dataset):
-    """A colmap dataset's reference model: the user's reference_model/ where it holds one
-    (decided when the DAG is built), else the mapping rule's, aligned to the world where
-    the dataset gives the references' positions (the alignment rule's)."""
+def own_model(dataset):
+    """The user's reference_model/ of a colmap dataset where it holds a model (decided when
+    the DAG is built), else None."""
     own = Path(DATASETS[dataset]["root"]) / "reference_model"
-    if has_model(own):
-        return str(own)
-    return f"results/{dataset}/sfm/aligned" if DATASETS[dataset].get("positions") else f"results/{dataset}/sfm/mapped"
+    return str(own) if has_model(own) else None
+
+
+def unaligned_model(dataset):
+    """A place's model before any alignment: the user's own, else the mapping rule's."""
+    return own_model(dataset) or f"results/{dataset}/sfm/mapped"
+
+
+def place_model(dataset):
+    """A colmap dataset's reference model: its unaligned model (unaligned_model), aligned to
+    the world where the dataset gives the references' positions (the alignment rule's)."""
+    return f"results/{dataset}/sfm/aligned" if DATASETS[dataset].get("positions") else unaligned_model(dataset)
 
 
 def unaligned_map(dataset):
-    """A place mapped from scratch and not aligned: its model is in its own frame and units."""
-    return DATASETS[dataset]["type"] == "colmap" and place_model(dataset) == f"results/{dataset}/sfm/mapped"
+    """A place whose model is in its own frame and units: not aligned to positions, and not
+    one's own model declared in metres (datasets.*.reference_model_in_metres)."""
+    c = DATASETS[dataset]
+    return c["type"] == "colmap" and not c.get("positions") and not (own_model(dataset) and c["reference_model_in_metres"])
 
 
 # Per dataset: the online streams at every seed (adaptloc.online.Stream); a given stream
@@ -82,8 +93,10 @@ STREAMS = {d: resolve_streams(ONLINE, METHODS, config["training"][c["backbone"]]
            for d, c in DATASETS.items()}
 for _d, _c in DATASETS.items():
     check_stream_order(ONLINE, _d, _c["target_conditions"], Path(f"results/{_d}/splits.csv"))
+    if DATASETS[_d]["type"] == "colmap":
+        check_place_frame(_d, DATASETS[_d], bool(own_model(_d)))
     if unaligned_map(_d):
-        logger.warning("%s is mapped in the reconstruction's own frame and units, not metres: pairs.depth_range and "
+        logger.warning("%s's model is in its own frame and units, not metres: pairs.depth_range and "
                        "online.agreement are read from its scale (its median depth taken as mapping.unaligned_median_depth "
                        "= %g m) and ground truth is not scored; give datasets.%s.positions (a file of 'name x y z', or "
                        "exif) to align it to the world", _d, config["mapping"]["unaligned_median_depth"], _d)
@@ -110,7 +123,7 @@ def positions_file(w):
 
 def maps_itself(dataset):
     """A colmap dataset without a model of its own: the mapping rule gives its poses."""
-    return DATASETS[dataset]["type"] == "colmap" and place_model(dataset).startswith("results/")
+    return DATASETS[dataset]["type"] == "colmap" and not own_model(dataset)
 
 
 def mapping_options(*keys):
@@ -119,9 +132,10 @@ def mapping_options(*keys):
 
 
 def mapped_model(w):
-    """The mapping rule's model, for the stages that load a colmap dataset without a model
-    of its own (its references have poses only once it is mapped); nothing otherwise."""
-    return [place_model(w.dataset)] if maps_itself(w.dataset) else []
+    """The model a colmap dataset's stages load, where a rule makes it (mapped, or aligned:
+    its references have poses only then); nothing otherwise."""
+    model = place_model(w.dataset)
+    return [model] if DATASETS[w.dataset]["type"] == "colmap" and model.startswith("results/") else []
 
 
 def extracted_before_mapping(w):

@@ -167,7 +167,7 @@ rule mapping:
 rule align_model:
     input:
         dataset="results/{dataset}/manifest/reference.csv",
-        model="results/{dataset}/sfm/mapped",
+        model=lambda w: unaligned_model(w.dataset),
         positions=positions_file,
     output:
         model=directory("results/{dataset}/sfm/aligned"),
@@ -175,6 +175,7 @@ rule align_model:
     params:
         dataset=unposed_dataset_params,
         positions=lambda w: DATASETS[w.dataset]["positions"],
+        origin=lambda w: DATASETS[w.dataset]["enu_origin"],
         max_error=config["mapping"]["alignment_max_error"],
     log:
         "results/{dataset}/logs/alignment.log",

@@ -600,13 +600,31 @@ $defs:
         default: {}
       positions:
         description: >-
-          (type colmap, mapped from scratch) where the reference photos were taken, to align the mapped
-          model to the world's frame and metres: a file of 'name x y z' lines (metres; names as under
-          reference/), or exif for the photos' GPS. Null: the model stays in the reconstruction's own frame
-          and scale: settings in metres are read from its scale (mapping.unaligned_median_depth) and ground
-          truth is not scored (docs/design.md)
+          (type colmap) where the reference photos were taken, to align the model (mapped, or one's own
+          reference_model/) to the world's frame and metres: a file of 'name x y z' lines (metres; names as
+          under reference/), or exif for the photos' GPS. Null: a mapped model stays in the reconstruction's
+          own frame and scale: settings in metres are read from its scale (mapping.unaligned_median_depth)
+          and ground truth is not scored (docs/design.md)
         type: [string, "null"]
         default: null
+      enu_origin:
+        description: >-
+          (type colmap, positions exif) latitude, longitude (degrees) and altitude (m) of the origin of the
+          east-north-up frame the photos' GPS is put in: the frame of ground_truth/. Null: the first photo
+          with GPS, in which no ground truth can be written (ground truth beside exif positions needs it)
+        type: [array, "null"]
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+        default: null
+      reference_model_in_metres:
+        description: >-
+          (type colmap) one's own reference_model/ is in the world's frame and metres, the frame of
+          ground_truth/ (e.g. aligned by COLMAP's model_aligner). False: it is in its own arbitrary scale, as
+          COLMAP's mapper leaves it, and is treated as a mapped model (positions align it; without, settings
+          in metres are read from its scale and ground truth is not scored)
+        type: boolean
+        default: false
       synthetic:
         description: options of the synthetic scene generator (type synthetic only)
         $ref: "synthetic.schema.yaml"

@@ -68,14 +68,29 @@ def configured_camera(name: str, cameras: dict[str, str], root: Path) -> tuple[C
     return camera, f"config: {folder}"
 
 
+NO_EXIF = "no EXIF focal length: 1.2 × the longer side"
+
+
 def infer_camera(path: Path) -> tuple[Camera, str]:
     """COLMAP's guess from the file (pycolmap.infer_camera_from_image): SIMPLE_RADIAL, the
-    focal length from EXIF where it has one, else 1.2 × the longer side."""
+    focal length from EXIF where it has one, else 1.2 × the longer side. The source names
+    the EXIF camera (make and model) where the file has one: photos share intrinsics in
+    mapping only when they come from one camera (adaptloc.mapping.camera_key)."""
     import pycolmap
 
     camera = pycolmap.infer_camera_from_image(str(path))
-    source = "EXIF" if camera.has_prior_focal_length else "no EXIF focal length: 1.2 × the longer side"
-    return camera_from_pycolmap(camera), source
+    if not camera.has_prior_focal_length:
+        return camera_from_pycolmap(camera), NO_EXIF
+    return camera_from_pycolmap(camera), f"EXIF: {exif_camera(path) or 'no make and model'}"
+
+
+def exif_camera(path: Path) -> str:
+    """The EXIF make and model of a photo ('' without them)."""
+    from PIL import Image
+
+    with Image.open(path) as image:
+        exif = image.getexif()
+    return " ".join(str(exif.get(tag, "")).strip("\x00 ") for tag in (271, 272)).strip()  # Make, Model
 
 
 def image_cameras(root: Path, names: list[str], cameras: dict[str, str]) -> dict[str, tuple[Camera, str]]:
