@@ -56,6 +56,7 @@ localrules:
     comparisons,
     comparisons_seeds,
     sweep_table,
+    conditions_table,
     online_poses,
     online_rounds,
     online_table,

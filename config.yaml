@@ -33,6 +33,16 @@ datasets:
     split: {n_train: 20, n_val: 16, seed: 0}
     synthetic: {preset: default, seed: 2, num_dusk_queries: 236, num_rain_queries: 236, num_snow_queries: 236,
                 num_lowlight_queries: 236}
+  conditions:
+    # The paper's per-condition table on the embedded scene (`snakemake results/conditions/conditions.csv`):
+    # the demo's scene (seed 0: its references and night queries are the demo's, byte for byte) under
+    # every condition the generator renders, each condition its own adapted models.
+    type: synthetic
+    root: datasets/conditions
+    target_conditions: [night, dusk, rain, snow, lowlight]
+    split: {n_train: 20, n_val: 16, seed: 0}
+    synthetic: {preset: default, seed: 0, num_dusk_queries: 236, num_rain_queries: 236, num_snow_queries: 236,
+                num_lowlight_queries: 236}
   aachen:
     # Aachen Day-Night v1.1, placed by the user (README: "Running on Aachen").
     type: aachen

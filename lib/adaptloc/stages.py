@@ -451,6 +451,26 @@ def sweep_table(*, inputs: list[Path], columns: list[dict], made: list[Path], sw
     return Path(table)
 
 
+def conditions_table(*, seeds: Path, comparisons: Path, models: dict[str, list[str]], conditions: list[str],
+                     made: list[Path], table: Path, markdown: Path, figure: Path) -> Path:
+    """The paper's per-condition table (adaptloc.per_condition) from the seeds sweep
+    (`seeds`, `comparisons`) and the trained models per condition (`models`: path ->
+    [method, condition], read for which kept the starting network): CSV, Markdown and a
+    figure."""
+    import pandas as pd
+
+    from .evaluation import write_csv
+    from .io.files import atomic_write
+    from .per_condition import conditions_figure, conditions_markdown, conditions_table as table_of, not_adapted
+
+    df = table_of(pd.read_csv(seeds), pd.read_csv(comparisons), conditions, not_adapted({p: tuple(mc) for p, mc in models.items()}))
+    write_csv(df, table)
+    with atomic_write(markdown) as tmp:
+        tmp.write_text(conditions_markdown(df) + made_lines(made))
+    conditions_figure(df, figure)
+    return Path(table)
+
+
 # Report ---------------------------------------------------------------------------------------
 
 def made_lines(made: list[Path]) -> str:
@@ -463,18 +483,23 @@ def made_lines(made: list[Path]) -> str:
     return f"\n{line}\n" + "".join(f"\nNote: {n}.\n" for n in notes)
 
 
-def report_recall(*, recall: Path, comparisons: Path, made: list[Path], table: Path, bars: Path) -> Path:
-    """The recall table as Markdown, followed by the paired comparisons and how the files
-    its numbers come from (`made`) were made, and as bars."""
+def report_recall(*, recall: Path, comparisons: Path, made: list[Path], models: dict[str, list[str]], table: Path,
+                  bars: Path) -> Path:
+    """The recall table as Markdown, followed by the paired comparisons, the trained
+    methods that kept the starting network on a condition (`models`: path -> [method,
+    condition]) and how the files its numbers come from (`made`) were made, and as bars."""
     import pandas as pd
 
     from .comparison import comparison_markdown
     from .io.files import atomic_write
+    from .per_condition import not_adapted
     from .report import recall_bars, recall_markdown
 
     df = pd.read_csv(recall)
+    kept = "".join(f"\nNot adapted: {m} on {c} is the starting network: {why}.\n"
+                   for (m, c), why in not_adapted({p: tuple(mc) for p, mc in models.items()}).items())
     with atomic_write(table) as tmp:
-        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons)) + made_lines(made))
+        tmp.write_text(recall_markdown(df) + "\n" + comparison_markdown(pd.read_csv(comparisons)) + kept + made_lines(made))
     recall_bars(df, bars)
     return Path(table)
 

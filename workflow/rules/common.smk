@@ -266,6 +266,12 @@ def made_of(dataset, method):
     return [features, f"results/{dataset}/matches/{method}-queries.h5", f"results/{dataset}/{method}/localization.h5"]
 
 
+def main_models(w):
+    """Each trained main method's model per target condition -> [method, condition]."""
+    return {f"results/{w.dataset}/adaptation/{m}/{c}/model.pt": [m, c]
+            for m in TRAINED for c in DATASETS[w.dataset]["target_conditions"]}
+
+
 def report_made(w):
     """The files the main table's numbers come from."""
     return [path for m in MAIN_METHODS for path in made_of(w.dataset, m)]
@@ -298,6 +304,14 @@ def sweep_inputs(w):
     d = DATASETS[w.dataset]
     points = sweep_points(w.sweep, MAIN_METHODS, config["sweeps"], config["training"][d["backbone"]]["seed"], d["split"]["n_train"])
     return [(f"results/{w.dataset}/{m}/recall.csv", columns) for m, columns in points]
+
+
+def seed_models(w):
+    """Each trained point of the seeds sweep's model per target condition -> [method, condition]."""
+    d = DATASETS[w.dataset]
+    points = sweep_points("seeds", MAIN_METHODS, config["sweeps"], config["training"][d["backbone"]]["seed"], d["split"]["n_train"])
+    return {f"results/{w.dataset}/adaptation/{point}/{c}/model.pt": [columns["method"], c]
+            for point, columns in points if "method" in columns for c in d["target_conditions"]}
 
 
 def sweep_made(w):

@@ -129,3 +129,28 @@ rule sweep_table:
         runtime=10,
     script:
         "../scripts/sweep_table.py"
+
+
+# The paper's per-condition table: every main method per target condition, each condition
+# its own adapted models, over the seeds sweep's training seeds (adaptloc.per_condition).
+rule conditions_table:
+    input:
+        seeds="results/{dataset}/seeds.csv",
+        comparisons="results/{dataset}/seeds_comparisons.csv",
+        models=lambda w: list(seed_models(w)),
+        made=lambda w: errors_made(w, seeds_comparison_errors),
+    output:
+        table=report("results/{dataset}/conditions.csv", caption="../report/conditions.rst", category="Conditions"),
+        markdown=report("results/{dataset}/report/conditions.md", caption="../report/conditions.rst", category="Conditions"),
+        figure=report("results/{dataset}/report/conditions.png", caption="../report/conditions.rst", category="Conditions"),
+    params:
+        models=lambda w: canonical(seed_models(w)),
+        conditions=lambda w: DATASETS[w.dataset]["target_conditions"],
+    log:
+        "results/{dataset}/logs/conditions.log",
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../scripts/conditions_table.py"

@@ -6,9 +6,12 @@ rule report_recall:
         recall="results/{dataset}/recall.csv",
         comparisons="results/{dataset}/comparisons.csv",
         made=report_made,
+        models=lambda w: list(main_models(w)),
     output:
         table=report("results/{dataset}/report/recall.md", caption="../report/recall_table.rst", category="Recall"),
         bars=report("results/{dataset}/report/recall.png", caption="../report/recall_bars.rst", category="Recall"),
+    params:
+        models=lambda w: canonical(main_models(w)),
     log:
         "results/{dataset}/logs/report-recall.log",
     threads: 1

@@ -4,4 +4,5 @@ from adaptloc.stages import report_recall
 
 p, i, o = snakemake.params, snakemake.input, snakemake.output
 with log_to_file(snakemake.log[0]):
-    report_recall(recall=i.recall, comparisons=i.comparisons, made=list(i.made), table=o.table, bars=o.bars)
+    report_recall(recall=i.recall, comparisons=i.comparisons, made=list(i.made), models=p.models, table=o.table,
+                  bars=o.bars)
