@@ -227,7 +227,43 @@ def test_night_is_darker_and_noisier_than_day(tiny, tiny_scene):
     assert stats["night"][1] > 2 * stats["day"][1]
 
 
-@pytest.mark.parametrize("cond", ["dusk", "rain", "snow"])
+def test_the_photon_limited_night_is_darker_and_noisier_than_night(tiny, tiny_scene):
+    """Fewer electrons (1,000 at full scale, pools of 15–50 % of daylight at a fixed
+    exposure a few percent of day's): a darker image whose shot noise is larger relative
+    to its signal."""
+    opts = resolve(tiny[1]["options"])
+    stats = {}
+    for cond in ("night", "lowlight"):
+        a, b = _shots(tiny_scene, opts, cond, VIEW)
+        stats[cond] = (a.mean(), np.std(a - b) / np.sqrt(2) / max(a.mean(), 1))
+    assert stats["lowlight"][0] < stats["night"][0]
+    assert stats["lowlight"][1] > 1.5 * stats["night"][1]
+    params = cd.sample_params("lowlight", opts, np.random.default_rng(0), len(tiny_scene.lamps))
+    assert 0.15 <= params["lamp_daylight"] <= 0.5 and 0.5 <= params["blur_sigma_px"] <= 1.5
+
+
+def test_a_conditions_images_do_not_depend_on_the_other_conditions_rendered(tmp_path):
+    """Each condition after night draws its noise by (condition, number): the
+    photon-limited night of a dataset that renders dusk too is the same bytes."""
+    alone = generate(tmp_path / "alone", {**SMALL, "num_lowlight_queries": 2, "workers": 1})
+    mixed = generate(tmp_path / "mixed", {**SMALL, "num_dusk_queries": 2, "num_lowlight_queries": 2, "workers": 1})
+    for folder in ("query/lowlight/synthphone", "query/night/synthphone", "db"):
+        names = sorted(p.name for p in (alone / "images_upright" / folder).iterdir())
+        assert names and all((alone / "images_upright" / folder / n).read_bytes() == (mixed / "images_upright" / folder / n).read_bytes()
+                             for n in names), folder
+
+
+def test_a_target_condition_the_generator_does_not_render_is_refused():
+    from adaptloc.datasets.synthetic import check_target_conditions
+
+    check_target_conditions("demo", ["night", "lowlight"], {"num_lowlight_queries": 10})
+    with pytest.raises(ValueError, match=r"renders no condition \['fog'\]; it renders night, dusk, rain, snow, lowlight"):
+        check_target_conditions("demo", ["fog"], {})
+    with pytest.raises(ValueError, match=r"\['snow'\] are not rendered .*set num_snow_queries above 0 in datasets.demo.synthetic"):
+        check_target_conditions("demo", ["night", "snow"], {"preset": "tiny"})
+
+
+@pytest.mark.parametrize("cond", ["dusk", "rain", "snow", "lowlight"])
 def test_optional_conditions_render(tiny, tiny_scene, cond):
     opts = resolve(tiny[1]["options"])
     day, = _shots(tiny_scene, opts, "day", VIEW, seeds=(1,))

@@ -130,7 +130,7 @@ def job_threads(job) -> int:
     docs/results.md): the stage runs its 2 threads on the one core, slower, and says so."""
     import json
 
-    declared = json.loads(os.environ.get(RULE_THREADS, "{}")).get(job.rule)
+    declared = json.loads(os.environ.get(RULE_THREADS, "{}")).get(getattr(job, "rule", None))
     if declared is None:
         return int(job.threads)
     if declared != job.threads:

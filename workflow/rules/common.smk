@@ -132,8 +132,8 @@ def mapping_options(*keys):
 
 
 def mapped_model(w):
-    """The model a colmap dataset's stages load, where a rule makes it (mapped, or aligned:
-    its references have poses only then); nothing otherwise."""
+    """The model a colmap dataset's stages load where the workflow makes it (mapped or
+    aligned; its references have poses only then), else nothing."""
     model = place_model(w.dataset)
     return [model] if DATASETS[w.dataset]["type"] == "colmap" and model.startswith("results/") else []
 
@@ -470,8 +470,8 @@ def online_made(w):
     for s in STREAMS[w.dataset]:
         for batch in [*(f"round{r}" for r in range(1, ONLINE["rounds"] + 1)), "after"]:
             out += [f"results/{w.dataset}/online/{s}/{batch}/{f}" for f in ("features.h5", "localization.h5")]
-    starts = {r["recall"] for r in online_runs(w)} - {r["recall"] for r in online_runs(w) if "/online/" in r["recall"]}
-    return out + [path for recall in sorted(starts) for path in made_of(w.dataset, Path(recall).parent.name)]
+    starts = sorted({Path(r["recall"]).parent.name for r in online_runs(w) if r["scored"] == "start"})
+    return out + [path for method in starts for path in made_of(w.dataset, method)]
 
 
 def online_pairs(w):

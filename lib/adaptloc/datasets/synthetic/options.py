@@ -134,9 +134,9 @@ def check_target_conditions(name: str, target_conditions: list[str], options: di
                          f"it renders {', '.join(c for c in CONDITIONS if c != 'day')}")
     absent = [c for c in target_conditions if c not in rendered]
     if absent:
-        raise ValueError(f"datasets.{name}.target_conditions: {absent} are not rendered (no queries); set "
-                         + ", ".join(f"datasets.{name}.synthetic.num_{c}_queries" for c in absent)
-                         + f" above 0 (rendered now: {', '.join(rendered)})")
+        counts = ", ".join(f"num_{c}_queries" for c in absent)
+        raise ValueError(f"datasets.{name}.target_conditions: {absent} are not rendered (no queries); set {counts} "
+                         f"above 0 in datasets.{name}.synthetic (rendered now: {', '.join(rendered)})")
 
 
 def resolve(options: dict | None) -> dict:
