@@ -415,3 +415,15 @@ def test_ground_truth_beside_exif_positions_needs_the_frame_it_is_in(tmp_path):
     assert r.returncode != 0 and "datasets.place.enu_origin" in out and "no ground truth can be written" in out
     framed = write_config(tmp_path / "framed.yaml", {"datasets": {"place": dict(exif, enu_origin=[48.85, 2.35, 35.0])}})
     assert snakemake(tmp_path, framed, "results/place/recall.csv").returncode == 0
+
+
+def test_an_assumed_median_depth_says_what_a_wrong_one_does(monkeypatch, caplog):
+    """An unaligned model's metres come from mapping.unaligned_median_depth: the log says
+    what a place of another depth gets (an indoor place, a landmark)."""
+    from adaptloc import scale
+
+    monkeypatch.setattr(scale, "median_depth", lambda model: 42.0)
+    with caplog.at_level("INFO", logger="adaptloc"):
+        assert scale.units_per_metre("mapped", 10.0) == pytest.approx(4.2)
+    assert "taken as 10 m" in caplog.text and "indoor place of 3 m the agreement of 0.5 m acts as 0.15 m" in caplog.text
+    assert "landmark of 100 m as 5 m" in caplog.text
