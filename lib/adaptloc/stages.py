@@ -168,8 +168,10 @@ def align_model(*, dataset: dict, model: Path, positions: str, origin: list[floa
     return align(model, found, output, report, max_error=max_error, source=source)
 
 
-def vocabulary(*, features: Path, backbone: str, options: dict, output: Path) -> Path:
-    """Coarse visual words of the reference descriptors (VW-CORAL, CD-SOS, retrieval)."""
+def vocabulary(*, features: Path, backbone: str, options: dict, threads: int, output: Path) -> Path:
+    """Coarse visual words of the reference descriptors (VW-CORAL, CD-SOS, retrieval);
+    scikit-learn's k-means sums its inertia over `threads` OpenMP threads."""
+    fix_threads(threads)
     from .vocabulary import build_vocabulary
 
     return build_vocabulary(features, output, **options, attrs=dict(backbone=backbone))
