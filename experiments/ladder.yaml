@@ -14,6 +14,6 @@ online:
   seeds: [0]
   streams:
     online: {start: ours, method: ours, labels: estimated, accept: rule}
-    online-steps: {start: ours, method: ours, labels: estimated, accept: none}
-    online-oracle: {start: ours, method: ours, labels: ground_truth, accept: rule}
+    online-steps: {start: ours, method: ours, labels: estimated, accept: none, follows: online}
+    online-oracle: {start: ours, method: ours, labels: ground_truth, accept: rule, follows: online}
     online-ceiling: {start: ours, method: ours, labels: ground_truth, accept: all}

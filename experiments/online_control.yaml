@@ -11,4 +11,4 @@ online:
   seeds: [0, 1, 2]
   streams:
     online: {start: ours, method: ours, labels: estimated, accept: rule}
-    online-steps: {start: ours, method: ours, labels: estimated, accept: none}
+    online-steps: {start: ours, method: ours, labels: estimated, accept: none, follows: online}

@@ -187,6 +187,23 @@ def test_streams_at_every_seed_start_from_the_same_seed():
         resolve_streams(dict(online, streams={"x": dict(start="ours", method="pretrained", labels="estimated")}), methods, 0)
 
 
+def test_a_stream_follows_another_at_its_own_seed():
+    methods = normalize_methods({"pretrained": {"losses": {}}, "ours": {"losses": {"corres": "auto"}}})
+    methods |= sweep_methods(methods, {"seeds": [0, 1]})
+    streams = {"online": dict(start="ours", method="ours", labels="estimated"),
+               "online-steps": dict(start="ours", method="ours", labels="estimated", accept="none", follows="online"),
+               "online-oracle": dict(start="ours", method="ours", labels="ground_truth", follows="online")}
+    got = resolve_streams(dict(seeds=[0, 1], streams=streams), methods, base_seed=0)
+    assert got["online-steps"].follows == "online" and got["online-oracle-seed1"].follows == "online-seed1"
+    assert got["online"].follows is None
+    bad = {"nobody": dict(streams, x=dict(start="ours", method="ours", labels="estimated", follows="nope")),
+           "a control": dict(streams, x=dict(start="ours", method="ours", labels="estimated", follows="online-steps")),
+           "another start": dict(streams, x=dict(start="pretrained", method="ours", labels="estimated", follows="online"))}
+    for why, config in bad.items():
+        with pytest.raises(StreamError, match="online.streams.x"):
+            resolve_streams(dict(seeds=[0], streams=config), methods, base_seed=0)
+
+
 def test_replayed_few_shot_pairs_take_the_share_asked_for():
     from adaptloc.adaptation import replay_repeats
 
@@ -206,3 +223,24 @@ def test_replayed_few_shot_pairs_take_the_share_asked_for():
     assert replay_repeats(50, 110, 0.5) == 1  # never fewer than once
     with pytest.raises(ValueError, match="fewshot_share"):
         replay_repeats(300, 100, 1.0)
+
+
+def test_the_oracle_and_the_control_read_the_decisions_of_the_stream_they_follow(tmp_path):
+    """In the DAG of the default streams: the oracle's labels of a round read `online`'s
+    acceptance of that round, and the control's update reads it too (its rounds)."""
+    import yaml
+
+    from adaptloc.config import CONFIG
+
+    from .workflow import snakemake, write_config
+
+    config = yaml.safe_load(CONFIG.read_text())
+    cfg = write_config(tmp_path / "config.yaml", config)
+    r = snakemake(tmp_path, cfg, "results/demo/online/online-oracle/round2/night/correspondences.h5",
+                  "results/demo/online/online-steps/round2/night/model.pt")
+    assert r.returncode == 0, r.stderr[-3000:]
+    jobs = (r.stdout + r.stderr).split("\n\n")
+    labels = next(j for j in jobs if "rule online_labels:" in j and "output: results/demo/online/online-oracle/round2" in j)
+    assert "results/demo/online/online/round2/night/acceptance.csv" in labels
+    update = next(j for j in jobs if "rule online_adapt:" in j and "output: results/demo/online/online-steps/round2" in j)
+    assert "results/demo/online/online/round2/night/acceptance.csv" in update

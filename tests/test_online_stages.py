@@ -92,7 +92,7 @@ def test_the_oracles_labels_are_the_true_poses(streams):
         label_targets(dataset, rows, r / "poses.txt", "ground_truth")
 
 
-def _round(work, config, *, rounds, accept="rule", lr=None):
+def _round(work, config, *, rounds, accept="rule", lr=None, followed=None):
     specs = method_specs(config["training"], "xfeat", config["methods"], config["datasets"]["tiny"]["split"]["seed"])
     method = specs["ours"] if lr is None else replace(specs["ours"], training=dict(specs["ours"].training, lr=lr))
     c = config["datasets"]["tiny"]
@@ -104,7 +104,7 @@ def _round(work, config, *, rounds, accept="rule", lr=None):
                         fewshot=work / "results/tiny/correspondences/night.h5", fewshot_shots=None, split=None,
                         statistics=work / "results/tiny/adaptation/loss_statistics/ours/night.csv",
                         features=work / "results/tiny/features/xfeat-db.h5", model=out / "model.pt", log=out / "log.csv",
-                        fewshot_share=config["online"]["fewshot_share"])
+                        fewshot_share=config["online"]["fewshot_share"], followed=followed)
     return torch.load(model, weights_only=True)
 
 
@@ -130,6 +130,27 @@ def test_an_update_without_gain_keeps_step_0_and_a_round_adding_nothing_trains_n
     # The control trains every round on the few-shot images, with the method's own weights.
     control = _round(work, config, rounds=[empty], accept="none")
     assert control["trained"] and control["accept"] == "none" and set(control["weights"]) == set(config["methods"]["ours"]["losses"])
+    # A control that follows a stream updates in that stream's rounds only: the same number of updates.
+    skipped = _round(work, config, rounds=[empty], accept="none", followed=("online", False))
+    assert not skipped["trained"] and skipped["reason"].startswith("online, which this control follows, added no labelled")
+    assert _same_weights(skipped, start)
+    assert _round(work, config, rounds=[empty], accept="none", followed=("online", True))["trained"]
+
+
+def test_the_oracle_accepts_the_queries_online_accepted(streams):
+    """A stream that follows another takes its accepted queries round by round, whatever
+    its own poses say."""
+    work, config = streams
+    r = work / ROUND1.format(stream="online-zero")
+    dataset = tiny_dataset(work, config)
+    names = pd.read_csv(r / "night" / "acceptance.csv").name.tolist()
+    chosen = set(names[::2])
+    rows = accept_round(dataset, names, "night", 1, pairs_by_query(read_pairs(work / "results/tiny/pairs/queries.txt"), 10),
+                        r / "features.h5", r / "matches.h5", r / "poses.txt", r / "localization.h5",
+                        work / "results/tiny/sfm/xfeat", min_inliers=10**6, half_min_inliers=4, agreement=(0.5, 5.0),
+                        ransac_max_error=12.0, pseudo_validation=0.0, seed=0, followed=("online", chosen))
+    assert {a.name for a in rows if a.accepted} == chosen
+    assert {a.reason for a in rows} == {"accepted by online (followed)", "not accepted by online (followed)"}
 
 
 def test_round_r_extracts_with_the_networks_of_round_r_minus_1(tmp_path):

@@ -26,8 +26,8 @@ def write_config(path: Path, config: dict) -> Path:
 
 
 # Snakemake's core budget for the tests' runs: twice the reference machine's 2 cores. Every
-# rule fixes its own threads, so outputs do not depend on --cores (tests/test_reproducibility.py
-# runs at 3 on one CPU); a tiny job spends most of its few seconds starting Python and
+# job computes with its rule's own threads, so outputs do not depend on --cores
+# (tests/test_reproducibility.py runs at 1 on one CPU); a tiny job spends most of its few seconds starting Python and
 # importing torch, which two jobs a core overlap (the tiny online streams: 227 s instead of
 # 354 s at --cores 2, the same outputs by benchmarks/same_outputs.py).
 CORES = 4

@@ -134,7 +134,7 @@ def replay_repeats(accepted: int, replayed: int, share: float | None) -> int:
 def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str, seed: int,
                 steps: int, accept: str, previous: Path | None, rounds: list[Path], fewshot: Path | None,
                 fewshot_shots: tuple[int, int] | None, split: Path | None, statistics: Path | None, features: Path,
-                model: Path, log: Path, fewshot_share: float | None) -> Path:
+                model: Path, log: Path, fewshot_share: float | None, followed: tuple[str, bool] | None = None) -> Path:
     """One online update (adaptloc.online): train on from the `previous` checkpoint (None:
     the starting network) on every accepted image of `rounds` (their pseudo-label
     correspondences; the last is this round's) and the `fewshot` correspondences (those of
@@ -142,7 +142,9 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     fewer), for `steps` steps at `seed`, with `method`'s losses and options; the checkpoint
     is the step of most correct validation matches (step 0: the previous network).
     `fewshot_share`: the few-shot training pairs are repeated so that they make about that
-    share of every epoch (`replay_repeats`; None: every pair once).
+    share of every epoch (`replay_repeats`; None: every pair once). `followed`: (stream,
+    whether it added a labelled image this round), for the control that follows it: it
+    updates in the rounds that stream updates.
 
     The weights are `method`'s: numbers as given; 'auto' from its loss `statistics` (a
     stream from a few-shot method), or, for a stream with no labelled image, measured once
@@ -174,6 +176,8 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     why = None
     if accept != "none" and not {p.target for p in this_round}:
         why = "this round added no labelled image"
+    elif accept == "none" and followed is not None and not followed[1]:
+        why = f"{followed[0]}, which this control follows, added no labelled image this round"
     elif not train_targets or not val_targets:
         why = "no accepted image to train on yet" if not train_targets else "no validation image yet"
     if why:

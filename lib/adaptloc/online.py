@@ -20,7 +20,12 @@ image if it passes the acceptance rule, which reads no ground truth:
 A stream's `accept` says which queries it accepts: `rule` (the rule above), `none` (the
 control: no query, so each update trains on the replayed few-shot images alone, with the
 same steps, which tells what the pseudo-labels add from what the extra steps do) or `all`
-(every query with its true pose: the transductive ceiling, never a method).
+(every query with its true pose: the transductive ceiling, never a method). A stream that
+`follows` another takes that stream's decisions round by round, so that a comparison of
+the two differs in one thing: the oracle accepts the queries `online` accepted (its own
+network localizes them on arrival, but which queries train is `online`'s, so "what the
+labels cost" compares one accepted set), and the control updates in the rounds `online`
+updates (a round in which `online` accepts nothing trains neither).
 
 Its correspondences come from reprojecting the map with its estimated pose (or, for the
 oracle, its ground-truth pose), with the few-shot images' occlusion and view tests
@@ -68,6 +73,7 @@ class Stream:
     seed: int  # training seed of every update
     labels: str  # estimated | ground_truth (the oracle)
     accept: str = "rule"  # rule | none (the control) | all (the transductive ceiling)
+    follows: str | None = None  # the stream (at this seed) whose accepted queries, round by round, this one takes
 
     @property
     def needs_ground_truth(self) -> bool:
@@ -221,11 +227,12 @@ def pseudo_role(name: str, fraction: float, seed: int) -> str:
 def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: dict[str, list[str]], features: Path,
                  matches: Path, poses: Path, log: Path, model: Path, *, min_inliers: int, half_min_inliers: int,
                  agreement: tuple[float, float], ransac_max_error: float, pseudo_validation: float, seed: int,
-                 mode: str = "rule") -> list[Acceptance]:
+                 mode: str = "rule", followed: tuple[str, set[str]] | None = None) -> list[Acceptance]:
     """The acceptance rule applied to one round's queries of `condition` (`mode`: the
     stream's `accept`; the rule's numbers are logged whatever it is). `agreement` is in
     metres and degrees, its metres read in the dataset's units (`units_per_metre`: a model
-    not in metres, adaptloc.scale), as the map's poses are."""
+    not in metres, adaptloc.scale), as the map's poses are. `followed`: (stream, the names
+    it accepted this round): a stream of the rule that follows another accepts those."""
     if mode not in ACCEPT_MODES:
         raise StreamError(f"accept must be one of {ACCEPT_MODES}, got {mode!r}")
     import pycolmap
@@ -255,6 +262,9 @@ def accept_round(dataset, names: list[str], condition: str, round_: int, pairs: 
                 ok, reason = False, "control stream: no query is accepted"
             elif mode == "all":
                 ok, reason = True, "ceiling stream: every query is accepted"
+            elif followed is not None:
+                ok = name in followed[1]
+                reason = f"{'accepted' if ok else 'not accepted'} by {followed[0]} (followed)"
             a = Acceptance(name, condition, round_, localized, num_inliers, *numbers, ok,
                            pseudo_role(name, pseudo_validation, seed) if ok else "", reason)
             if truth_known and pose is not None and view.pose is not None:
@@ -352,11 +362,25 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, grou
                     dataset: str = "") -> dict[str, Stream]:
     """Every stream of `online.streams` at every seed of `online.seeds`: '{name}' at the
     backbone's own training seed, '{name}-seed{s}' at the others, starting from the
-    start method's run at the same seed (a seeds-sweep method, '{start}-seed{s}').
-    Without `ground_truth` (a dataset whose target queries have no true poses) the streams
-    that read it (the oracle, the ceiling) are left out, with one log line."""
+    start method's run at the same seed (a seeds-sweep method, '{start}-seed{s}'); a
+    stream that `follows` another follows it at the same seed. Without `ground_truth` (a
+    dataset whose target queries have no true poses) the streams that read it (the
+    oracle, the ceiling) are left out, with one log line."""
     out = {}
-    for name, c in (online.get("streams") or {}).items():
+    streams = online.get("streams") or {}
+    for name, c in streams.items():
+        follows = c.get("follows")
+        if follows is not None:
+            leader = streams.get(follows)
+            if leader is None or follows == name:
+                raise StreamError(f"online.streams.{name}.follows: {follows!r} is not another stream of online.streams "
+                                  f"({', '.join(s for s in streams if s != name)})")
+            if leader.get("accept", "rule") != "rule" or leader.get("follows") or leader["labels"] != "estimated":
+                raise StreamError(f"online.streams.{name}.follows: {follows!r} must be a stream of the acceptance rule with "
+                                  "estimated labels that follows no other (the one whose decisions are compared)")
+            if c.get("accept", "rule") == "all" or leader["start"] != c["start"]:
+                raise StreamError(f"online.streams.{name}: a stream that follows {follows!r} must start where it starts "
+                                  f"({leader['start']!r}) and accept by rule or none (not all)")
         for key in ("start", "method"):
             if c[key] not in methods:
                 raise StreamError(f"online.streams.{name}.{key}: {c[key]!r} is not a method in config.yaml "
@@ -381,7 +405,8 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, grou
                 raise StreamError(f"online stream {name} at seed {s} starts from {start!r}, which is not trained; "
                                   f"add {s} to sweeps.seeds")
             stream = name if s == base_seed else f"{name}-seed{s}"
-            out[stream] = Stream(stream, start, trained, c["method"], s, c["labels"], accept_mode)
+            leader = None if c.get("follows") is None else c["follows"] if s == base_seed else f"{c['follows']}-seed{s}"
+            out[stream] = Stream(stream, start, trained, c["method"], s, c["labels"], accept_mode, leader)
     return out
 
 

@@ -604,10 +604,12 @@ def online_localize(*, dataset: dict, split: Path, stream: dict, batch: str, fea
 
 def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, round: int, features: Path, matches: Path,
                   pairs: Path, poses: Path, localization: Path, model: Path, db: Path, vocabulary: Path,
-                  num_pairs: int, ransac_max_error: float, options: dict, acceptance: Path, correspondences: Path) -> Path:
+                  num_pairs: int, ransac_max_error: float, options: dict, followed: Path | None, acceptance: Path,
+                  correspondences: Path) -> Path:
     """The acceptance rule on one round's queries of `condition` (acceptance CSV) and the
     pseudo-label correspondences of the accepted ones (the few-shot correspondences' file
-    layout, each image's role as its split)."""
+    layout, each image's role as its split); a stream that follows another accepts the
+    queries that stream accepted (`followed`: its acceptance of the round)."""
     from .correspondences import build_correspondences, write_correspondences
     from .online import accept_round, label_targets, write_acceptance
     from .pairs import pairs_by_query
@@ -620,7 +622,7 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
                         agreement=tuple(stream["agreement"]), ransac_max_error=ransac_max_error, mode=stream["accept"],
                         # Streams from a few-shot method validate on its validation images: every accepted image trains.
                         pseudo_validation=stream["pseudo_validation"] if stream["validation"] == "pseudo" else 0.0,
-                        seed=stream["order_seed"])
+                        seed=stream["order_seed"], followed=followed_names(stream, followed))
     write_acceptance(rows, acceptance)
     targets = label_targets(ds, rows, poses, stream["labels"])
     found = build_correspondences(targets, model, {v.name: v.pose for v in ds.references}, db, read_vocabulary(vocabulary),
@@ -631,10 +633,22 @@ def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, r
     return Path(correspondences)
 
 
+def followed_names(stream: dict, followed: Path | None) -> tuple[str, set[str]] | None:
+    """(the followed stream, the queries it accepted in a round), from its acceptance CSV."""
+    if followed is None:
+        return None
+    from .online import read_acceptance
+
+    rows = read_acceptance(followed)
+    return stream["follows"], set(rows[rows.accepted].name)
+
+
 def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict, stream: dict, device: str,
                  previous: Path | None, rounds: list[Path], fewshot: Path | None, fewshot_shots: list[int] | None,
-                 split: Path | None, statistics: Path | None, features: Path, threads: int, model: Path, log: Path) -> Path:
-    """One update of the stream after a round (adaptloc.adaptation.train_round)."""
+                 split: Path | None, statistics: Path | None, features: Path, followed: Path | None, threads: int,
+                 model: Path, log: Path) -> Path:
+    """One update of the stream after a round (adaptloc.adaptation.train_round); a control
+    that follows a stream updates in its rounds (`followed`: its acceptance of the round)."""
     fix_threads(threads)
     from .adaptation import train_round
     from .methods import MethodSpec
@@ -643,7 +657,8 @@ def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method
                        method=MethodSpec.from_param(method), device=device, seed=stream["seed"], steps=stream["steps"],
                        accept=stream["accept"], previous=previous, rounds=rounds, fewshot=fewshot,
                        fewshot_shots=tuple(fewshot_shots) if fewshot_shots else None, split=split, statistics=statistics,
-                       features=features, model=model, log=log, fewshot_share=stream["fewshot_share"])
+                       features=features, model=model, log=log, fewshot_share=stream.get("fewshot_share"),
+                       followed=None if (found := followed_names(stream, followed)) is None else (found[0], bool(found[1])))
 
 
 def online_poses(*, parts: list[Path], output: Path) -> Path:

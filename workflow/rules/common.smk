@@ -369,9 +369,12 @@ def stream_param(*keys):
 
     def param(w):
         s = STREAMS[w.dataset][w.stream]
-        own = dict(seed=s.seed, labels=s.labels, validation=s.validation, accept=s.accept,
+        own = dict(seed=s.seed, labels=s.labels, validation=s.validation, accept=s.accept, follows=s.follows,
                    order=order_file(ONLINE, w.dataset))
-        return canonical(dict(name=s.name, start=s.start, **{k: own[k] if k in own else ONLINE[k] for k in keys}))
+        # the control replays only few-shot pairs, never by share: the share does not rerun it
+        unread = {"fewshot_share"} if s.accept == "none" else set()
+        return canonical(dict(name=s.name, start=s.start,
+                              **{k: own[k] if k in own else ONLINE[k] for k in keys if k not in unread}))
 
     return param
 
@@ -399,6 +402,13 @@ def previous_model(w):
     if before == 0 and not STREAMS[w.dataset][w.stream].start_trained:
         return []
     return [m for m in stream_models(w, before) if f"/{w.condition}/" in m]
+
+
+def followed_acceptance(w):
+    """The acceptance of the stream this one follows, at the same round and condition
+    (adaptloc.online: the oracle takes its accepted queries, the control its rounds)."""
+    s = STREAMS[w.dataset][w.stream]
+    return [f"results/{w.dataset}/online/{s.follows}/round{w.round}/{w.condition}/acceptance.csv"] if s.follows else []
 
 
 def replayed_labels(w):

@@ -95,13 +95,14 @@ rule online_labels:
         model=learned_map,
         db=learned_db_features,
         vocabulary=vocabulary_file,
+        followed=lambda w: followed_acceptance(w) if STREAMS[w.dataset][w.stream].accept == "rule" else [],
     output:
         acceptance="results/{dataset}/online/{stream}/round{round}/{condition}/acceptance.csv",
         correspondences="results/{dataset}/online/{stream}/round{round}/{condition}/correspondences.h5",
     params:
         dataset=dataset_params,
         stream=stream_param(*NAMES, "min_inliers", "half_min_inliers", "agreement", "pseudo_validation", "labels",
-                            "validation", "accept"),
+                            "validation", "accept", "follows"),
         num_pairs=config["localization"]["num_pairs"],
         ransac_max_error=config["localization"]["ransac_max_error"],
         options=canonical(config["correspondences"]),
@@ -124,12 +125,13 @@ rule online_adapt:
         split=fewshot_split,
         statistics=stream_statistics,
         features=learned_db_features,
+        followed=lambda w: followed_acceptance(w) if STREAMS[w.dataset][w.stream].accept == "none" else [],
     output:
         model="results/{dataset}/online/{stream}/round{round}/{condition}/model.pt",
         log="results/{dataset}/online/{stream}/round{round}/{condition}/training_log.csv",
     params:
         dataset=dataset_params,
-        stream=stream_param("seed", "steps", "accept", "fewshot_share"),
+        stream=stream_param("seed", "steps", "accept", "fewshot_share", "follows"),
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
         method=lambda w: canonical(SPECS[w.dataset][STREAMS[w.dataset][w.stream].method].param()),

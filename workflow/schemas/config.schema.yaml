@@ -494,7 +494,9 @@ properties:
           use; labels: estimated (the method) or ground_truth (the oracle, on the same accepted queries);
           accept: rule (the acceptance rule), none (the control: no query accepted, every update trains on
           the start's few-shot images alone) or all (every query with its true pose: the transductive
-          ceiling, with labels ground_truth). Streams that read ground truth are left out for a dataset
+          ceiling, with labels ground_truth); follows: another stream of the rule whose decisions this one takes,
+          round by round, so that the two differ in one thing (the oracle accepts the queries it accepted, the
+          control updates in the rounds it updates). Streams that read ground truth are left out for a dataset
           without it
         type: object
         additionalProperties:
@@ -506,11 +508,12 @@ properties:
             method: {type: string, default: ours}
             labels: {enum: [estimated, ground_truth], default: estimated}
             accept: {enum: [rule, none, all], default: rule}
+            follows: {type: [string, "null"], default: null}
         default:
           online: {start: ours, method: ours, labels: estimated, accept: rule}
-          online-steps: {start: ours, method: ours, labels: estimated, accept: none}
+          online-steps: {start: ours, method: ours, labels: estimated, accept: none, follows: online}
           online-zero: {start: pretrained, method: ours, labels: estimated, accept: rule}
-          online-oracle: {start: ours, method: ours, labels: ground_truth, accept: rule}
+          online-oracle: {start: ours, method: ours, labels: ground_truth, accept: rule, follows: online}
   evaluation:
     type: object
     additionalProperties: false

@@ -425,8 +425,9 @@ properties:
     type: number
     minimum: 0.0001
     maximum: 10.0
-    default: 0.05
-    description: 'fixed exposure: 3 % of the day''s median auto exposure (1.7 on the demo''s scene)'
+    default: 0.1
+    description: 'fixed exposure: 6 % of the day''s median auto exposure (1.7 on the demo''s scene); calibrated
+      once (benchmarks/calibration.md)'
   lowlight_full_well:
     type: number
     minimum: 1.0

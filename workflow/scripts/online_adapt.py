@@ -9,4 +9,5 @@ with log_to_file(snakemake.log[0]):
                  device=p.device, previous=i.previous[0] if i.previous else None, rounds=list(i.rounds),
                  fewshot=i.fewshot[0] if i.fewshot else None, fewshot_shots=p.fewshot_shots,
                  split=i.split[0] if i.split else None, statistics=i.statistics[0] if i.statistics else None,
-                 features=i.features, threads=job_threads(snakemake), model=o.model, log=o.log)
+                 features=i.features, followed=i.followed[0] if i.followed else None, threads=job_threads(snakemake),
+                 model=o.model, log=o.log)

@@ -87,8 +87,9 @@ SPEC: dict[str, tuple] = {
     "snow_visibility_m": ("float", 80.0, 1.0, 1e5, "haze distance in snow"),
     "snow_flakes": ("int", 600, 0, 100000, "snow flakes per 640x480 image"),
     # photon-limited night: a phone at very low light (docs/design.md, "Synthetic benchmark")
-    "lowlight_exposure": ("float", 0.05, 1e-4, 10.0,
-                          "fixed exposure: 3 % of the day's median auto exposure (1.7 on the demo's scene)"),
+    "lowlight_exposure": ("float", 0.1, 1e-4, 10.0,
+                          "fixed exposure: 6 % of the day's median auto exposure (1.7 on the demo's scene); calibrated once "
+                          "(benchmarks/calibration.md)"),
     "lowlight_full_well": ("float", 1000.0, 1.0, 60000.0,
                            "electrons at full scale: a 1 um phone pixel's ~5,000 e- well at ~5x ISO gain"),
     "lowlight_read_noise": ("float", 2.0, 0.0, 1000.0, "read noise (electrons): phone CMOS sensors 1-3 e- at high gain"),
