@@ -52,13 +52,19 @@ def test_a_document_without_a_run_table_says_where_it_goes(tmp_path):
     assert r.returncode == 1 and "<!-- run table:" in r.stderr
 
 
-def test_check_says_when_there_is_nothing_to_compare(tmp_path):
+def written_document(tmp_path):
+    """A README whose one run table was written from a demo report of TABLE."""
     report = tmp_path / "results" / "demo" / "report" / "recall.md"
     report.parent.mkdir(parents=True)
     report.write_text(TABLE)
     doc = tmp_path / "README.md"
     doc.write_text(f"<!-- run table: {report} (written by benchmarks/run_tables.py; do not edit) -->\n<!-- /run table -->\n")
     assert run("write", doc).returncode == 0
+    return doc
+
+
+def test_check_says_when_there_is_nothing_to_compare(tmp_path):
+    doc = written_document(tmp_path)
     missing = run("check", doc, "--report", tmp_path / "nowhere" / "demo" / "report" / "recall.md")
     assert missing.returncode == 2 and "no such report" in missing.stdout
     other = tmp_path / "elsewhere" / "dev" / "report" / "seeds.md"
@@ -70,12 +76,7 @@ def test_check_says_when_there_is_nothing_to_compare(tmp_path):
 
 
 def test_rows_in_another_order_are_the_same_table(tmp_path):
-    report = tmp_path / "results" / "demo" / "report" / "recall.md"
-    report.parent.mkdir(parents=True)
-    report.write_text(TABLE)
-    doc = tmp_path / "README.md"
-    doc.write_text(f"<!-- run table: {report} (written by benchmarks/run_tables.py; do not edit) -->\n<!-- /run table -->\n")
-    assert run("write", doc).returncode == 0
+    doc = written_document(tmp_path)
     lines = TABLE.splitlines()
     other = tmp_path / "elsewhere" / "demo" / "report" / "recall.md"
     other.parent.mkdir(parents=True)
