@@ -18,8 +18,8 @@ rounds differently from one): `fix_threads`, with each rule's own count (`job_th
 `dispatch_report` asks each library what it dispatches to (python -m
 adaptloc.reproducibility prints it); `off_cap` names what computes otherwise than the cap asks. One
 library does not obey on every CPU: MKL honours MKL_CBWR's instruction-set branches on
-Intel CPUs only and runs its own choice elsewhere (docs/results.md, "The same table on
-every machine").
+Intel CPUs only and runs its own choice elsewhere (docs/design.md, "The same bits on every
+machine"; its size on the matcher: benchmarks/mkl_branch.md).
 """
 from __future__ import annotations
 
