@@ -181,3 +181,30 @@ def test_a_stream_order_belongs_to_its_dataset(tmp_path):
     order.write_text("night/q0.png\nnight/nope.png\n")
     with pytest.raises(StreamError, match="no query of the dataset"):
         check_stream_order(online, "demo", ["night"], tmp_path / "splits.csv")
+
+
+def test_a_stream_that_accepts_nothing_says_so_and_equals_its_start(tiny_run, tmp_path):
+    """No query passes (online.min_inliers out of reach): no round trains, the round table
+    says why, the log says the stream is its start, and every test query relocalized
+    "after the stream" gets exactly the start's pose."""
+    import shutil
+
+    from .workflow import tiny_config, write_config
+
+    work, _ = tiny_run
+    config = tiny_config()
+    config["online"] = dict(config["online"], min_inliers=10**6, streams={"online-none": {"start": "ours"}})
+    cfg = write_config(tmp_path / "none.yaml", config)
+    r = snakemake(work, cfg, "results/tiny/online/online-none/rounds.csv", "results/tiny/online/online-none/after/poses.txt",
+                  dry_run=False)
+    try:
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        rounds = pd.read_csv(work / "results/tiny/online/online-none/rounds.csv")
+        assert (rounds.accepted == 0).all() and set(rounds["update"]) == {"none: this round added no labelled image"}
+        log = (work / "results/tiny/logs/online-online-none-rounds.log").read_text()
+        assert "accepted no query in any round: its poses are the starting network's (ours)" in log
+        after = sorted((work / "results/tiny/online/online-none/after/poses.txt").read_text().splitlines())
+        start = sorted((work / "results/tiny/ours/poses.txt").read_text().splitlines())
+        assert after == start  # the same poses, byte for byte
+    finally:
+        shutil.rmtree(work / "results/tiny/online/online-none", ignore_errors=True)
