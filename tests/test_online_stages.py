@@ -208,3 +208,30 @@ def test_a_stream_that_accepts_nothing_says_so_and_equals_its_start(tiny_run, tm
         assert after == start  # the same poses, byte for byte
     finally:
         shutil.rmtree(work / "results/tiny/online/online-none", ignore_errors=True)
+
+
+def test_a_stream_whose_start_is_not_adapted_on_a_condition_validates_on_held_out_accepted_images(streams, tmp_path):
+    """Where the start kept the starting network (its few-shot images registered too few),
+    it has no validation image there: a share of the accepted images validates instead."""
+    from adaptloc import stages
+    from adaptloc.correspondences import write_correspondences
+    from adaptloc.adaptation import read_statistics, write_statistics
+
+    work, config = streams
+    r = work / ROUND1.format(stream="online-zero")
+    c = config["datasets"]["tiny"]
+    online = config["online"]
+    fewshot = write_correspondences([], [], tmp_path / "night.h5", attrs=dict(not_adapted="2 of 20 registered"))
+    stream = dict(name="online", start="ours", seed=0, labels="estimated", validation="fewshot", accept="rule",
+                  follows=None, rounds=online["rounds"], order_seed=online["order_seed"], order=None,
+                  min_inliers=4, half_min_inliers=4, agreement=[1e9, 180.0], pseudo_validation=0.5)
+    stages.online_labels(dataset=dict(name="tiny", type=c["type"], root=str(work / c["root"]), target_conditions=["night"]),
+                         condition="night", split=work / "results/tiny/splits.csv", stream=stream, round=1,
+                         features=r / "features.h5", matches=r / "matches.h5", pairs=work / "results/tiny/pairs/queries.txt",
+                         poses=r / "poses.txt", localization=r / "localization.h5", model=work / "results/tiny/sfm/xfeat",
+                         db=work / "results/tiny/features/xfeat-db.h5", vocabulary=work / "results/tiny/vocabulary/xfeat.h5",
+                         num_pairs=10, ransac_max_error=12.0, options=config["correspondences"], followed=None,
+                         fewshot=fewshot, acceptance=tmp_path / "acceptance.csv", correspondences=tmp_path / "labels.h5")
+    roles = pd.read_csv(tmp_path / "acceptance.csv", keep_default_na=False).role
+    assert set(roles) - {""} == {"train", "val"}, roles.tolist()
+    assert read_statistics(write_statistics({}, tmp_path / "statistics.csv")) == {}  # a condition not adapted

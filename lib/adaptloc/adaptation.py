@@ -78,7 +78,11 @@ def write_statistics(stats: dict[str, LossStatistics], path: Path) -> Path:
 
 
 def read_statistics(path: Path) -> dict[str, LossStatistics]:
+    """The loss statistics of `path`; none ({}) for a condition that is not adapted (its
+    file has no row: nothing to measure them on)."""
     df = pd.read_csv(path)
+    if list(df.columns) == STATISTICS_COLUMNS and df.empty:
+        return {}
     if list(df.columns) != STATISTICS_COLUMNS or set(LOSSES) - set(df.loss):
         raise ValueError(f"{path}: expected columns {STATISTICS_COLUMNS} and a row per loss {list(LOSSES)}; "
                          "it was written by another version: delete it, it will be rebuilt")
@@ -147,8 +151,9 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     updates in the rounds that stream updates.
 
     The weights are `method`'s: numbers as given; 'auto' from its loss `statistics` (a
-    stream from a few-shot method), or, for a stream with no labelled image, measured once
-    at its first update under the starting network and carried by its checkpoints. A round
+    stream from a few-shot method), or, for a stream with no labelled image (or whose start
+    is not adapted on this condition: its statistics are empty), measured once at its first
+    update under the starting network and carried by its checkpoints. A round
     that added no labelled image trains nothing (the control stream, `accept: none`,
     always trains: on the few-shot images alone); nor does an update without training or
     validation images. Then the previous network is re-saved, saying why."""
@@ -195,10 +200,11 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     logger.info("online update: %d training pairs of %d images (%d accepted, %d few-shot ×%d), %d validation pairs of "
                 "%d images", len(train_pairs), len(train_targets), len(accepted_train), len(replayed_train), repeats,
                 len(val_pairs), len(val_targets))
+    measured = read_statistics(statistics) if statistics else {}  # {}: a start not adapted on this condition
     if not needs_statistics(method.weights):
         lambdas = resolve_weights(method.weights, None, training["weighting"])
-    elif statistics:
-        lambdas = resolve_weights(method.weights, read_statistics(statistics), training["weighting"])
+    elif measured:
+        lambdas = resolve_weights(method.weights, measured, training["weighting"])
     elif "rounds" in meta and meta.get("weights"):  # an earlier update of this stream measured them
         lambdas = meta["weights"]
     else:

@@ -604,24 +604,31 @@ def online_localize(*, dataset: dict, split: Path, stream: dict, batch: str, fea
 
 def online_labels(*, dataset: dict, condition: str, split: Path, stream: dict, round: int, features: Path, matches: Path,
                   pairs: Path, poses: Path, localization: Path, model: Path, db: Path, vocabulary: Path,
-                  num_pairs: int, ransac_max_error: float, options: dict, followed: Path | None, acceptance: Path,
-                  correspondences: Path) -> Path:
+                  num_pairs: int, ransac_max_error: float, options: dict, followed: Path | None, fewshot: Path | None,
+                  acceptance: Path, correspondences: Path) -> Path:
     """The acceptance rule on one round's queries of `condition` (acceptance CSV) and the
     pseudo-label correspondences of the accepted ones (the few-shot correspondences' file
     layout, each image's role as its split); a stream that follows another accepts the
-    queries that stream accepted (`followed`: its acceptance of the round)."""
-    from .correspondences import build_correspondences, write_correspondences
+    queries that stream accepted (`followed`: its acceptance of the round). A stream whose
+    start has no validation image on this condition (no labelled image, or `fewshot`, its
+    start's correspondences, say it is not adapted there) holds out a share of the
+    accepted images to validate on (`pseudo_validation`)."""
+    from .correspondences import build_correspondences, not_adapted_reason, write_correspondences
     from .online import accept_round, label_targets, write_acceptance
     from .pairs import pairs_by_query
     from .vocabulary import read_vocabulary
 
     ds = load_dataset(**dataset)
     names = _batch_names(dataset, split, stream, f"round{round}")[condition]
+    pseudo = stream["validation"] == "pseudo" or bool(fewshot and not_adapted_reason(fewshot))
+    if pseudo and stream["validation"] != "pseudo":
+        logger.warning("%s is not adapted on %s: the stream validates on %.0f %% of its accepted images instead",
+                       stream["start"], condition, 100 * stream["pseudo_validation"])
     rows = accept_round(ds, names, condition, round, pairs_by_query(read_pairs(pairs), num_pairs), features, matches, poses,
                         localization, model, min_inliers=stream["min_inliers"], half_min_inliers=stream["half_min_inliers"],
                         agreement=tuple(stream["agreement"]), ransac_max_error=ransac_max_error, mode=stream["accept"],
                         # Streams from a few-shot method validate on its validation images: every accepted image trains.
-                        pseudo_validation=stream["pseudo_validation"] if stream["validation"] == "pseudo" else 0.0,
+                        pseudo_validation=stream["pseudo_validation"] if pseudo else 0.0,
                         seed=stream["order_seed"], followed=followed_names(stream, followed))
     write_acceptance(rows, acceptance)
     targets = label_targets(ds, rows, poses, stream["labels"])

@@ -96,6 +96,7 @@ rule online_labels:
         db=learned_db_features,
         vocabulary=vocabulary_file,
         followed=lambda w: followed_acceptance(w) if STREAMS[w.dataset][w.stream].accept == "rule" else [],
+        fewshot=fewshot_labels,
     output:
         acceptance="results/{dataset}/online/{stream}/round{round}/{condition}/acceptance.csv",
         correspondences="results/{dataset}/online/{stream}/round{round}/{condition}/correspondences.h5",

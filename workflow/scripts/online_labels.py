@@ -8,5 +8,6 @@ with log_to_file(snakemake.log[0]):
                   features=i.features, matches=i.matches, pairs=i.pairs, poses=i.poses, localization=i.localization,
                   model=i.model, db=i.db, vocabulary=i.vocabulary, num_pairs=p.num_pairs,
                   ransac_max_error=p.ransac_max_error, options=p.options,
-                  followed=i.followed[0] if i.followed else None, acceptance=o.acceptance,
+                  followed=i.followed[0] if i.followed else None, fewshot=i.fewshot[0] if i.fewshot else None,
+                  acceptance=o.acceptance,
                   correspondences=o.correspondences)
