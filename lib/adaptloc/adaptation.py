@@ -155,8 +155,9 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     is not adapted on this condition: its statistics are empty), measured once at its first
     update under the starting network and carried by its checkpoints. A round
     that added no labelled image trains nothing (the control stream, `accept: none`,
-    always trains: on the few-shot images alone); nor does an update without training or
-    validation images. Then the previous network is re-saved, saying why."""
+    trains on the few-shot images alone in every round, or in the rounds of the stream it
+    follows); nor does an update without training or validation images. Then the previous
+    network is re-saved, saying why."""
     from .methods import needs_statistics
     from .training import load_trainable, save_trainable, trainable_state
 
