@@ -79,3 +79,20 @@ rule dev:
         report_targets(["dev"]),
         "results/dev/seeds_comparisons.csv",
         "results/dev/online.csv",
+
+
+# The hard benchmark (config.yaml's `hard`, fixed from benchmarks/headroom.md): the
+# photon-limited night, where the transductive ceiling leaves the most room. `hard` is its
+# development scene, `hard_test` its test scene, measured once at the end of a change.
+rule hard:
+    input:
+        report_targets(["hard"]),
+        "results/hard/seeds_comparisons.csv",
+        "results/hard/online.csv",
+
+
+rule hard_test:
+    input:
+        report_targets(["hard_test"]),
+        "results/hard_test/seeds_comparisons.csv",
+        "results/hard_test/online.csv",

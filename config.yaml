@@ -43,6 +43,24 @@ datasets:
     split: {n_train: 20, n_val: 16, seed: 0}
     synthetic: {preset: default, seed: 0, num_dusk_queries: 236, num_rain_queries: 236, num_snow_queries: 236,
                 num_lowlight_queries: 236}
+  hard:
+    # The hard benchmark's development scene (`snakemake hard`), fixed from benchmarks/headroom.md
+    # before any method was compared on it: the condition with the largest headroom, the
+    # photon-limited night, at the headroom run's scene seed 2 (its lowlight and day images,
+    # split and references byte for byte). Every decision where there is room is made here.
+    type: synthetic
+    root: datasets/hard
+    target_conditions: [lowlight]
+    split: {n_train: 20, n_val: 16, seed: 0}
+    synthetic: {preset: default, seed: 2, num_night_queries: 0, num_lowlight_queries: 236}
+  hard_test:
+    # The hard benchmark's test scene (`snakemake hard_test`): the same at scene seed 3,
+    # measured once, at the end of a change.
+    type: synthetic
+    root: datasets/hard_test
+    target_conditions: [lowlight]
+    split: {n_train: 20, n_val: 16, seed: 0}
+    synthetic: {preset: default, seed: 3, num_night_queries: 0, num_lowlight_queries: 236}
   aachen:
     # Aachen Day-Night v1.1, placed by the user (README: "Running on Aachen").
     type: aachen

@@ -244,13 +244,18 @@ def test_the_photon_limited_night_is_darker_and_noisier_than_night(tiny, tiny_sc
 
 def test_a_conditions_images_do_not_depend_on_the_other_conditions_rendered(tmp_path):
     """Each condition after night draws its noise by (condition, number): the
-    photon-limited night of a dataset that renders dusk too is the same bytes."""
+    photon-limited night of a dataset that renders dusk too, or no night (the hard
+    benchmark's and the headroom run's), is the same bytes."""
     alone = generate(tmp_path / "alone", {**SMALL, "num_lowlight_queries": 2, "workers": 1})
     mixed = generate(tmp_path / "mixed", {**SMALL, "num_dusk_queries": 2, "num_lowlight_queries": 2, "workers": 1})
-    for folder in ("query/lowlight/synthphone", "query/night/synthphone", "db"):
-        names = sorted(p.name for p in (alone / "images_upright" / folder).iterdir())
-        assert names and all((alone / "images_upright" / folder / n).read_bytes() == (mixed / "images_upright" / folder / n).read_bytes()
-                             for n in names), folder
+    no_night = generate(tmp_path / "no_night", {**SMALL, "num_night_queries": 0, "num_lowlight_queries": 2, "workers": 1})
+    assert not (no_night / "images_upright" / "query" / "night").exists()
+    for other, folders in ((mixed, ("query/lowlight/synthphone", "query/night/synthphone", "db")),
+                           (no_night, ("query/lowlight/synthphone", "query/day/synthphone", "db"))):
+        for folder in folders:
+            names = sorted(p.name for p in (alone / "images_upright" / folder).iterdir())
+            assert names and all((alone / "images_upright" / folder / n).read_bytes() == (other / "images_upright" / folder / n).read_bytes()
+                                 for n in names), (other.name, folder)
 
 
 def test_a_target_condition_the_generator_does_not_render_is_refused():

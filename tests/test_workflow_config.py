@@ -18,6 +18,19 @@ def test_dry_run_of_the_demo_with_the_project_config(tmp_path):
         assert f"rule {rule}:" in r.stdout + r.stderr
 
 
+def test_the_hard_benchmark_is_the_photon_limited_night_at_two_scenes(tmp_path):
+    """`hard` (development scene) and `hard_test` (test scene) each render and adapt on the
+    photon-limited night only, with the training seeds and the online streams."""
+    for target, dataset in (("hard", "hard"), ("hard_test", "hard_test")):
+        r = snakemake(tmp_path, PROJECT / "config.yaml", target)
+        assert r.returncode == 0, r.stderr
+        out = r.stdout + r.stderr
+        assert f"rule generate_{dataset}:" in out and f"results/{dataset}/seeds_comparisons.csv" in out
+        assert f"results/{dataset}/online.csv" in out and "rule online_adapt:" in out
+        assert re.findall(r"condition=(\w+)", out) and set(re.findall(r"condition=(\w+)", out)) == {"lowlight"}
+        assert "results/demo/" not in out and "results/dev/" not in out
+
+
 def test_sweeps_are_their_own_targets(tmp_path):
     """`all` trains the main table's methods only (finetune, ours); seeds.csv adds the two
     extra seeds of each; recipes.csv the paper's recipe; ablation.csv the four default loss
