@@ -198,7 +198,9 @@ def test_a_stream_follows_another_at_its_own_seed():
     assert got["online"].follows is None
     bad = {"nobody": dict(streams, x=dict(start="ours", method="ours", labels="estimated", follows="nope")),
            "a control": dict(streams, x=dict(start="ours", method="ours", labels="estimated", follows="online-steps")),
-           "another start": dict(streams, x=dict(start="pretrained", method="ours", labels="estimated", follows="online"))}
+           "another start": dict(streams, x=dict(start="pretrained", method="ours", labels="estimated", follows="online")),
+           # by the rule with estimated labels it would take queries it may not have localized
+           "estimated labels": dict(streams, x=dict(start="ours", method="ours", labels="estimated", follows="online"))}
     for why, config in bad.items():
         with pytest.raises(StreamError, match="online.streams.x"):
             resolve_streams(dict(seeds=[0], streams=config), methods, base_seed=0)

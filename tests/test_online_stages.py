@@ -132,9 +132,16 @@ def test_an_update_without_gain_keeps_step_0_and_a_round_adding_nothing_trains_n
     assert control["trained"] and control["accept"] == "none" and set(control["weights"]) == set(config["methods"]["ours"]["losses"])
     # A control that follows a stream updates in that stream's rounds only: the same number of updates.
     skipped = _round(work, config, rounds=[empty], accept="none", followed=("online", False))
-    assert not skipped["trained"] and skipped["reason"].startswith("online, which this control follows, added no labelled")
+    assert not skipped["trained"] and skipped["reason"].startswith("online, which this control follows, did not update")
     assert _same_weights(skipped, start)
+    # The control reads whether the stream updated from that stream's checkpoint of the round.
+    from adaptloc.stages import followed_updated
+
+    written = work / "results" / "tiny" / "test-online-update" / "model.pt"
+    assert followed_updated({"follows": "online"}, written) == ("online", False)  # `skipped`'s
     assert _round(work, config, rounds=[empty], accept="none", followed=("online", True))["trained"]
+    assert followed_updated({"follows": "online"}, written) == ("online", True)
+    assert followed_updated({"follows": "online"}, None) is None
 
 
 def test_the_oracle_accepts_the_queries_online_accepted(streams):

@@ -8,6 +8,7 @@ import pytest
 from adaptloc.per_condition import conditions_figure, conditions_markdown, conditions_table
 
 THRESHOLDS = [(0.25, 2.0), (0.5, 5.0), (5.0, 10.0)]
+TRAINED = {"finetune", "ours"}
 
 
 def seeds_rows():
@@ -32,7 +33,7 @@ def comparisons_rows():
 
 
 def test_a_row_per_condition_method_and_threshold_with_its_paired_differences():
-    table = conditions_table(seeds_rows(), comparisons_rows(), ["night", "snow"], {})
+    table = conditions_table(seeds_rows(), comparisons_rows(), ["night", "snow"], TRAINED, {})
     assert len(table) == 2 * 3 * 3
     ours = table[(table.condition == "night") & (table.method == "ours") & (table.threshold_m == 0.5)].iloc[0]
     assert ours.recall == pytest.approx(65.0 + 4.0 + 1.0) and ours.recall_std == pytest.approx(1.0) and ours.runs == 3
@@ -44,9 +45,24 @@ def test_a_row_per_condition_method_and_threshold_with_its_paired_differences():
     assert "ours − finetune" in text and "(0.5 m, 5°)" in text and "Not adapted" not in text
 
 
+def test_a_method_that_trains_nothing_is_not_called_adapted():
+    seeds = seeds_rows()
+    seeds.loc[seeds.method == "finetune", "method"] = "sift-only"  # an untrained method of config.methods
+    table = conditions_table(seeds, comparisons_rows(), ["night"], {"ours"}, {})
+    assert set(table[table.method == "sift-only"].adapted) == {""} and set(table[table.method == "ours"].adapted) == {"yes"}
+
+
+def test_conditions_without_ground_truth_say_so_in_the_table_and_the_figure(tmp_path):
+    seeds = seeds_rows().assign(recall=float("nan"))
+    table = conditions_table(seeds, comparisons_rows().iloc[:0], ["night", "snow"], TRAINED, {})
+    assert conditions_markdown(table) == "No target condition has ground truth: nothing to tabulate.\n"
+    conditions_figure(table, tmp_path / "conditions.png")
+    assert (tmp_path / "conditions.png").stat().st_size > 500
+
+
 def test_a_condition_that_registered_too_few_says_so(tmp_path):
     why = "registration/snow.h5: of 20 training images 3 passed"
-    table = conditions_table(seeds_rows(), comparisons_rows(), ["night", "snow"], {("ours", "snow"): why})
+    table = conditions_table(seeds_rows(), comparisons_rows(), ["night", "snow"], TRAINED, {("ours", "snow"): why})
     assert set(table[(table.condition == "snow") & (table.method == "ours")].adapted) == {why}
     assert set(table[(table.condition == "night") & (table.method == "ours")].adapted) == {"yes"}
     text = conditions_markdown(table)

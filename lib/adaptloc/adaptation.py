@@ -147,7 +147,7 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     is the step of most correct validation matches (step 0: the previous network).
     `fewshot_share`: the few-shot training pairs are repeated so that they make about that
     share of every epoch (`replay_repeats`; None: every pair once). `followed`: (stream,
-    whether it added a labelled image this round), for the control that follows it: it
+    whether its update of this round trained), for the control that follows it: it
     updates in the rounds that stream updates.
 
     The weights are `method`'s: numbers as given; 'auto' from its loss `statistics` (a
@@ -183,7 +183,7 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     if accept != "none" and not {p.target for p in this_round}:
         why = "this round added no labelled image"
     elif accept == "none" and followed is not None and not followed[1]:
-        why = f"{followed[0]}, which this control follows, added no labelled image this round"
+        why = f"{followed[0]}, which this control follows, did not update this round"
     elif not train_targets or not val_targets:
         why = "no accepted image to train on yet" if not train_targets else "no validation image yet"
     if why:

@@ -54,12 +54,14 @@ def read_positions(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def check_positions(target: np.ndarray, max_error: float, source: str) -> None:
+def check_positions(target: np.ndarray, max_error: float, source: str, hint: str = "") -> None:
     """Refuse positions that cannot pin a similarity within a residual gate of
-    `max_error` metres (module docstring), naming the fix."""
+    `max_error` metres (module docstring), naming the fix (`hint`: said after a count
+    that is too small, e.g. how the names must be written)."""
     if len(target) < MIN_POSITIONS:
         raise DatasetError(f"{source}: positions for {len(target)} registered images; aligning the model needs at least "
-                           f"{MIN_POSITIONS} (a similarity is fitted from {SAMPLE}, and the others check it), off a line")
+                           f"{MIN_POSITIONS} (a similarity is fitted from {SAMPLE}, and the others check it), off a line"
+                           + (f" ({hint})" if hint else ""))
     lo, hi = target.min(0), target.max(0)
     if (np.abs(target[:, :2]) <= 180).all() and (hi - lo)[:2].max() < 0.1:
         raise DatasetError(f"{source}: the positions span {(hi - lo)[:2].max():.2g} m across and lie within ±180: they look "
@@ -155,12 +157,8 @@ def align_model(model: Path, positions: dict[str, np.ndarray], output: Path, rep
     unknown = sorted(n for n in mine if n not in registered)
     logger.info("alignment to %s: %d positions, %d of them of the %d registered images%s", source, len(mine), len(common),
                 len(registered), f" (not registered or not a reference: {first_names(unknown)})" if unknown else "")
-    if len(common) < MIN_POSITIONS:
-        raise DatasetError(f"{source}: positions for {len(common)} registered images; aligning the model needs at least "
-                           f"{MIN_POSITIONS} (a similarity is fitted from {SAMPLE}, and the others check it), off a line "
-                           f"(names as under reference/, e.g. {next(iter(registered), '?')!r})")
-    target = np.array([mine[n] for n in common])
-    check_positions(target, max_error, source)
+    target = np.array([mine[n] for n in common]).reshape(-1, 3)
+    check_positions(target, max_error, source, hint=f"names as under reference/, e.g. {next(iter(registered), '?')!r}")
     ransac = pycolmap.RANSACOptions()
     ransac.max_error = max_error
     sim = pycolmap.align_reconstruction_to_locations(rec, common, target, SAMPLE, ransac)

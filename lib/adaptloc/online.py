@@ -381,6 +381,10 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, grou
             if c.get("accept", "rule") == "all" or leader["start"] != c["start"]:
                 raise StreamError(f"online.streams.{name}: a stream that follows {follows!r} must start where it starts "
                                   f"({leader['start']!r}) and accept by rule or none (not all)")
+            if c.get("accept", "rule") == "rule" and c["labels"] != "ground_truth":
+                raise StreamError(f"online.streams.{name}: a stream that follows {follows!r} by its rule takes the queries "
+                                  f"{follows!r} accepted, which it may not have localized itself: give it labels: "
+                                  "ground_truth (the oracle) or accept: none (the control)")
         for key in ("start", "method"):
             if c[key] not in methods:
                 raise StreamError(f"online.streams.{name}.{key}: {c[key]!r} is not a method in config.yaml "

@@ -33,10 +33,11 @@ def not_adapted(models: dict[str, tuple[str, str]]) -> dict[tuple[str, str], str
     return out
 
 
-def conditions_table(seeds: pd.DataFrame, comparisons: pd.DataFrame, conditions: list[str],
+def conditions_table(seeds: pd.DataFrame, comparisons: pd.DataFrame, conditions: list[str], trained: set[str],
                      unadapted: dict[tuple[str, str], str]) -> pd.DataFrame:
     """One row per (target condition, method, threshold): recall (mean and std over the
-    runs of the seeds sweep), whether the method adapted there (or why not), and its
+    runs of the seeds sweep), whether a `trained` method adapted there ("yes" or why
+    not; "" for a method that trains nothing), and its
     paired difference over queries and seeds against `pretrained` and, for `ours`,
     against `finetune` (seeds_comparisons.csv)."""
     rows = []
@@ -46,7 +47,7 @@ def conditions_table(seeds: pd.DataFrame, comparisons: pd.DataFrame, conditions:
         for (method, t, r), group in sub.groupby(["method", "threshold_m", "threshold_deg"], sort=False):
             row = dict(condition=condition, n_queries=int(group.n_queries.iloc[0]), method=method, threshold_m=t,
                        threshold_deg=r, recall=group.recall.mean(), recall_std=group.recall.std(ddof=1) if len(group) > 1 else 0.0,
-                       runs=len(group), adapted="" if method == BASELINE else unadapted.get((method, condition), "yes"))
+                       runs=len(group), adapted=unadapted.get((method, condition), "yes") if method in trained else "")
             for baseline, key in ((BASELINE, "vs_pretrained"), ("finetune", "vs_finetune")):
                 at = (method, baseline, condition, t, r)
                 found = diff.loc[at] if at in diff.index else None
@@ -65,7 +66,7 @@ def _interval(row, key: str) -> str:
 def conditions_markdown(table: pd.DataFrame) -> str:
     """A row per condition: each method's recall at the three thresholds (mean over the
     seeds), then the differences that carry the paper's claim at the middle threshold."""
-    if table.empty:
+    if table.recall.isna().all():
         return "No target condition has ground truth: nothing to tabulate.\n"
     thresholds = list(dict.fromkeys(zip(table.threshold_m, table.threshold_deg)))
     middle = thresholds[len(thresholds) // 2]
@@ -104,6 +105,13 @@ def conditions_figure(table: pd.DataFrame, path: Path) -> Path:
     from .report import _pyplot
 
     plt = _pyplot()
+    if table.recall.isna().all():  # no ground truth: the Markdown says so, the figure too
+        fig, ax = plt.subplots(figsize=(4, 1.5))
+        ax.text(0.5, 0.5, "no target condition has ground truth", ha="center", va="center")
+        ax.axis("off")
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        return Path(path)
     thresholds = list(dict.fromkeys(zip(table.threshold_m, table.threshold_deg)))
     conditions = list(dict.fromkeys(table.condition))
     methods = list(dict.fromkeys(table.method))

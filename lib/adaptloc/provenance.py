@@ -73,11 +73,17 @@ def made_with() -> dict:
         cpu_isa=os.environ.get("ADAPTLOC_CPU_ISA", "not applied"),
         cpu=cpu_model(),
         vector_unit=torch.backends.cpu.get_cpu_capability() if torch is not None else "not loaded",
-        threads=_RUN.get("threads", int(os.environ.get("OMP_NUM_THREADS", "0")) or None),
+        threads=_RUN["threads"] if "threads" in _RUN else _environment_threads(),
         device=_RUN.get("device", "cpu"),
         commit=commit(),
         caveat=caveat() or "",
     )
+
+
+def _environment_threads() -> int | None:
+    """OMP_NUM_THREADS where it is one plain count (OpenMP also takes a list per level)."""
+    value = os.environ.get("OMP_NUM_THREADS", "")
+    return int(value) if value.isdigit() and int(value) > 0 else None
 
 
 def read(path: Path | str) -> dict | None:

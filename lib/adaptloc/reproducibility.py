@@ -156,6 +156,9 @@ def fix_threads(threads: int) -> None:
         logger.warning("%s", warning)
 
 
+WITHIN_CAP = ("AVX2", "DEFAULT", "NO AVX")  # torch's kernel levels at or below the cap
+
+
 def ignored_controls() -> list[str]:
     """Libraries loaded in this process that report another vector unit than the cap
     (where they report one: torch's kernels, OpenBLAS)."""
@@ -163,7 +166,7 @@ def ignored_controls() -> list[str]:
         return []
     out = []
     torch = sys.modules.get("torch")
-    if torch is not None and torch.backends.cpu.get_cpu_capability() not in ("AVX2", "DEFAULT"):
+    if torch is not None and torch.backends.cpu.get_cpu_capability() not in WITHIN_CAP:
         out.append(f"torch computes with {torch.backends.cpu.get_cpu_capability()} despite ATEN_CPU_CAPABILITY=avx2 "
                    "(was torch imported before the cap was set?): numbers may differ from another machine's")
     from threadpoolctl import threadpool_info
@@ -188,7 +191,10 @@ X86_V3 = ("X86_V2", "X86_V3")  # numpy's dispatch targets within AVX2 (2.4's x86
 
 
 def _numpy_beyond_avx2() -> list[str]:
-    """numpy's enabled dispatch targets beyond x86-64-v3 (AVX2)."""
+    """numpy's enabled dispatch targets beyond x86-64-v3 (AVX2); none off x86-64, where
+    the cap does not apply (caveat)."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return []
     from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
     return [t for t in __cpu_dispatch__ if t not in X86_V3 and __cpu_features__.get(t)]
@@ -243,7 +249,7 @@ def off_cap(report: dict) -> list[str]:
     an Intel CPU in another reproducibility branch than AVX2 (elsewhere MKL ignores it)."""
     past = re.compile(r"AVX-?512|AMX|VNNI|DL Boost", re.I)
     out = []
-    if report["torch"] not in ("AVX2", "DEFAULT", "NO AVX"):
+    if report["torch"] not in WITHIN_CAP:
         out.append(f"torch's kernels: {report['torch']}")
     if report["onednn"] and past.search(report["onednn"]):
         out.append(f"oneDNN: {report['onednn']}")

@@ -465,7 +465,9 @@ def conditions_table(*, seeds: Path, comparisons: Path, models: dict[str, list[s
     from .io.files import atomic_write
     from .per_condition import conditions_figure, conditions_markdown, conditions_table as table_of, not_adapted
 
-    df = table_of(pd.read_csv(seeds), pd.read_csv(comparisons), conditions, not_adapted({p: tuple(mc) for p, mc in models.items()}))
+    models = {p: tuple(mc) for p, mc in models.items()}
+    df = table_of(pd.read_csv(seeds), pd.read_csv(comparisons), conditions, {m for m, _ in models.values()},
+                  not_adapted(models))
     write_csv(df, table)
     with atomic_write(markdown) as tmp:
         tmp.write_text(conditions_markdown(df) + made_lines(made))
@@ -650,12 +652,21 @@ def followed_names(stream: dict, followed: Path | None) -> tuple[str, set[str]] 
     return stream["follows"], set(rows[rows.accepted].name)
 
 
+def followed_updated(stream: dict, followed: Path | None) -> tuple[str, bool] | None:
+    """(the followed stream, whether its update of the round trained), from its checkpoint."""
+    if followed is None:
+        return None
+    from .io.checkpoints import load_checkpoint
+
+    return stream["follows"], bool(load_checkpoint(followed).get("trained", True))
+
+
 def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict, stream: dict, device: str,
                  previous: Path | None, rounds: list[Path], fewshot: Path | None, fewshot_shots: list[int] | None,
                  split: Path | None, statistics: Path | None, features: Path, followed: Path | None, threads: int,
                  model: Path, log: Path) -> Path:
     """One update of the stream after a round (adaptloc.adaptation.train_round); a control
-    that follows a stream updates in its rounds (`followed`: its acceptance of the round)."""
+    that follows a stream updates where it did (`followed`: its checkpoint of the round)."""
     fix_threads(threads)
     from .adaptation import train_round
     from .methods import MethodSpec
@@ -665,7 +676,7 @@ def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method
                        accept=stream["accept"], previous=previous, rounds=rounds, fewshot=fewshot,
                        fewshot_shots=tuple(fewshot_shots) if fewshot_shots else None, split=split, statistics=statistics,
                        features=features, model=model, log=log, fewshot_share=stream.get("fewshot_share"),
-                       followed=None if (found := followed_names(stream, followed)) is None else (found[0], bool(found[1])))
+                       followed=followed_updated(stream, followed))
 
 
 def online_poses(*, parts: list[Path], output: Path) -> Path:

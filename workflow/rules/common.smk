@@ -406,9 +406,16 @@ def previous_model(w):
 
 def followed_acceptance(w):
     """The acceptance of the stream this one follows, at the same round and condition
-    (adaptloc.online: the oracle takes its accepted queries, the control its rounds)."""
+    (adaptloc.online: the oracle takes its accepted queries)."""
     s = STREAMS[w.dataset][w.stream]
     return [f"results/{w.dataset}/online/{s.follows}/round{w.round}/{w.condition}/acceptance.csv"] if s.follows else []
+
+
+def followed_update(w):
+    """The update of the stream this control follows, at the same round and condition:
+    the control updates where it did (adaptloc.adaptation.train_round)."""
+    s = STREAMS[w.dataset][w.stream]
+    return [f"results/{w.dataset}/online/{s.follows}/round{w.round}/{w.condition}/model.pt"] if s.follows else []
 
 
 def replayed_labels(w):

@@ -126,7 +126,7 @@ rule online_adapt:
         split=fewshot_split,
         statistics=stream_statistics,
         features=learned_db_features,
-        followed=lambda w: followed_acceptance(w) if STREAMS[w.dataset][w.stream].accept == "none" else [],
+        followed=lambda w: followed_update(w) if STREAMS[w.dataset][w.stream].accept == "none" else [],
     output:
         model="results/{dataset}/online/{stream}/round{round}/{condition}/model.pt",
         log="results/{dataset}/online/{stream}/round{round}/{condition}/training_log.csv",
