@@ -481,7 +481,7 @@ properties:
     minimum: 0.0
     maximum: 100.0
     default: 0.3
-    description: brightness of lit windows
+    description: 'brightness of lit windows and of the lamp heads'' glow (night: 1.0 each)'
   lowlight_blur_min_px:
     type: number
     minimum: 0.0
