@@ -76,9 +76,7 @@ rule all:
 # its report, every method at the training seeds and the online streams.
 rule dev:
     input:
-        report_targets(["dev"]),
-        "results/dev/seeds_comparisons.csv",
-        "results/dev/online.csv",
+        benchmark_targets("dev"),
 
 
 # The hard benchmark (config.yaml's `hard`, fixed from benchmarks/headroom.md): the
@@ -86,13 +84,9 @@ rule dev:
 # development scene, `hard_test` its test scene, measured once at the end of a change.
 rule hard:
     input:
-        report_targets(["hard"]),
-        "results/hard/seeds_comparisons.csv",
-        "results/hard/online.csv",
+        benchmark_targets("hard"),
 
 
 rule hard_test:
     input:
-        report_targets(["hard_test"]),
-        "results/hard_test/seeds_comparisons.csv",
-        "results/hard_test/online.csv",
+        benchmark_targets("hard_test"),

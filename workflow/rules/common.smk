@@ -282,6 +282,12 @@ TRAINED = trained(MAIN_METHODS)
 SHOWN = "ours" if "ours" in TRAINED else (TRAINED[0] if TRAINED else None)
 
 
+def benchmark_targets(dataset):
+    """A benchmark's targets (`dev`, `hard`, `hard_test`): its report, every method at the
+    training seeds and the online streams."""
+    return report_targets([dataset]) + [f"results/{dataset}/seeds_comparisons.csv", f"results/{dataset}/online.csv"]
+
+
 def report_targets(datasets):
     out = []
     for d in datasets:
