@@ -93,7 +93,7 @@ vocabulary: {num_words: 64, num_images: 1000, per_image: 3000, seed: 0}
 # Query pairs: VLAD on the coarse vocabulary of the starting network, or a pairs file.
 retrieval: {num_pairs: 30, pairs_file: null}
 # Few-shot registration against the SIFT model (paper: kept with >= 15 inliers).
-registration: {min_inliers: 15, min_train_images: 5, num_pairs: 30, ransac_max_error: 12.0, refine_with_gt: false, sift_peak_threshold: 0.002}
+registration: {min_inliers: 15, min_train_images: 4, num_pairs: 30, ransac_max_error: 12.0, refine_with_gt: false, sift_peak_threshold: 0.002}
 correspondences: {max_view_angle: 45.0, max_scale_ratio: 2.0, occlusion_cell: 8.0, occlusion_tolerance: 0.1, min_correspondences: 32, max_pairs: 10, border: 4.0}
 
 # Methods compared: loss weights (a number or auto); no losses = the starting network.

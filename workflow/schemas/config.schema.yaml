@@ -245,7 +245,7 @@ properties:
     default: {}
     properties:
       min_inliers: {description: PnP inliers an image needs to be kept (paper 15), type: integer, minimum: 4, default: 15}
-      min_train_images: {description: fewer kept training images than this stops before training, type: integer, minimum: 1, default: 5}
+      min_train_images: {description: "fewer kept training images than this stops before training (4: the hard benchmark keeps 4, all right; docs/results.md)", type: integer, minimum: 1, default: 4}
       num_pairs: {description: retrieved references matched per image, type: integer, minimum: 1, default: 30}
       map_keypoints_only:
         description: >-
