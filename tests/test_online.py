@@ -1,5 +1,7 @@
 """Online adaptation from the query stream (adaptloc.online): the stream's order and
 rounds, the acceptance rule, pseudo-validation roles and the streams the config gives."""
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -204,6 +206,51 @@ def test_a_stream_follows_another_at_its_own_seed():
     for why, config in bad.items():
         with pytest.raises(StreamError, match="online.streams.x"):
             resolve_streams(dict(seeds=[0], streams=config), methods, base_seed=0)
+
+
+def test_a_keep_rule_that_reads_ground_truth_is_refused_where_there_is_none():
+    from adaptloc.online import check_keep
+
+    methods = normalize_methods({"pretrained": {"losses": {}}, "ours": {"losses": {"corres": "auto"}}})
+    streams = {"online": dict(start="ours", method="ours", labels="estimated", keep="ground_truth"),
+               "online-steps": dict(start="ours", method="ours", labels="estimated", accept="none", follows="online",
+                                    keep="ground_truth")}
+    got = resolve_streams(dict(seeds=[0], streams=streams), methods, base_seed=0, ground_truth=False, dataset="aachen")
+    assert got["online"].keep == "ground_truth"
+    check_keep(got["online"], "demo", ground_truth=True)
+    with pytest.raises(StreamError, match=r"online stream online: keep: ground_truth .* aachen has no ground truth.*"
+                                          r"keep: localization"):
+        check_keep(got["online"], "aachen", ground_truth=False)
+    check_keep(replace(got["online"], keep="localization"), "aachen", ground_truth=False)
+    # a follower keeps by the rule of the stream it follows, so that the two differ in one thing
+    with pytest.raises(StreamError, match="online.streams.online-steps: .* give it keep: ground_truth"):
+        resolve_streams(dict(seeds=[0], streams=dict(streams, **{"online-steps": dict(streams["online-steps"], keep="matches")})),
+                        methods, base_seed=0)
+    with pytest.raises(StreamError, match="'recall' is not a keep rule"):
+        resolve_streams(dict(seeds=[0], streams={"x": dict(start="ours", method="ours", labels="estimated", keep="recall")}),
+                        methods, base_seed=0)
+
+
+def test_the_keep_rule_counts_validation_images_within_the_agreement():
+    from adaptloc.keep import LocalizationScore, score_localization
+    from adaptloc.localization import PoseEstimate, QueryResult
+
+    truth = Pose(np.eye(3), np.zeros(3))
+
+    def result(name, dx, inliers):
+        est = PoseEstimate(Pose(np.eye(3), np.array([dx, 0.0, 0.0])), inliers, 2 * inliers, np.zeros(0, np.int64),
+                           np.zeros(0, np.int64), np.zeros(0, bool))
+        return QueryResult(name, est.pose, est, False, 3 * inliers, 0.0)
+
+    results = [result("a", 0.1, 40), result("b", 0.1, 5), result("c", 3.0, 90), result("d", 0.2, 20)]
+    score = score_localization(results, dict.fromkeys("abcd", truth), min_inliers=8, agreement=(0.5, 5.0))
+    assert score == LocalizationScore(images=4, agreeing=2, inliers=60)  # b: too few inliers; c: 3 m off
+    # in a model of 10 units per metre, 0.5 m is 5 units: c agrees
+    assert score_localization(results, dict.fromkeys("abcd", truth), min_inliers=8, agreement=(0.5, 5.0),
+                              units_per_metre=10.0).agreeing == 3
+    assert LocalizationScore(4, 2, 60).beats(LocalizationScore(4, 1, 900))  # more images first
+    assert LocalizationScore(4, 2, 61).beats(LocalizationScore(4, 2, 60))  # then inliers
+    assert not LocalizationScore(4, 2, 60).beats(LocalizationScore(4, 2, 60))  # a tie rolls back
 
 
 def test_replayed_few_shot_pairs_take_the_share_asked_for():

@@ -242,3 +242,57 @@ def test_a_stream_whose_start_is_not_adapted_on_a_condition_validates_on_held_ou
     roles = pd.read_csv(tmp_path / "acceptance.csv", keep_default_na=False).role
     assert set(roles) - {""} == {"train", "val"}, roles.tolist()
     assert read_statistics(write_statistics({}, tmp_path / "statistics.csv")) == {}  # a condition not adapted
+
+
+def test_the_keep_rule_rolls_back_an_update_that_localizes_the_validation_images_worse(tiny_run, tmp_path):
+    """keep: localization localizes the validation images with both networks against their
+    labels: an update that breaks localization is rolled back to the previous network's
+    weights (and says so), one that mends it is kept; keep: ground_truth judges by the true
+    poses instead (moved 100 m away: nothing agrees, so the same update is rolled back)."""
+    from adaptloc.adaptation import keep_or_roll_back
+    from adaptloc.backbones import build_backbone
+    from adaptloc.correspondences import read_target_poses
+    from adaptloc.keep import Judge
+    from adaptloc.training import load_trainable, save_trainable, trainable_state
+
+    work, _ = tiny_run
+    config = load_config(TINY_CONFIG)
+    options = config["backbones"]["xfeat"]
+    fewshot = work / "results/tiny/correspondences/night.h5"
+    names = sorted(read_target_poses(fewshot, split="val"))
+    net = build_backbone("xfeat", options, "cpu")
+    load_trainable(net, work / "results/tiny/adaptation/ours/night/model.pt")
+    good = trainable_state(net)
+    g = torch.Generator().manual_seed(0)
+    weights = {k for k, _ in net.trainable_module().named_parameters()}  # not the batch-norm statistics
+    broken = {k: v + v.std() * torch.randn(v.shape, generator=g) if k in weights else v for k, v in good.items()}
+    judge = Judge(model=work / "results/tiny/sfm/xfeat", db=work / "results/tiny/features/xfeat-db.h5",
+                  pairs=work / "results/tiny/pairs/queries.txt", num_pairs=config["localization"]["num_pairs"],
+                  matcher="mnn", min_similarity=None, map_keypoints_only=False, max_keypoints=None,
+                  ransac_max_error=config["localization"]["ransac_max_error"], min_inliers=8,
+                  agreement=(3.0, 5.0))  # the 320×240 images localize their validation image 2 m from its label
+    dataset = tiny_dataset(work, config)
+
+    def judged(previous, update, keep="localization", ds=dataset):
+        model = tmp_path / "model.pt"
+        save_trainable(model, net.name, update, dict(step=3, trained=True, reason=None))
+        keep_or_roll_back(net, previous, ds, names, keep, judge, [fewshot], options["max_keypoints"], model)
+        return torch.load(model, weights_only=True)
+
+    worse = judged(good, broken)
+    assert not worse["kept"] and worse["step"] == 0 and worse["rolled_back_step"] == 3
+    assert worse["reason"] == "rolled back by keep: localization"
+    assert worse["keep_scores"]["previous"]["agreeing"] == len(names) > worse["keep_scores"]["update"]["agreeing"]
+    assert _same_weights({"state_dict": good}, tmp_path / "model.pt")
+    from adaptloc.online import update_label
+
+    assert update_label(worse).startswith("rolled back (rolled back by keep: localization): step 3 localizes 0 of")
+    better = judged(broken, good)
+    assert better["kept"] and better["step"] == 3 and _same_weights({"state_dict": good}, tmp_path / "model.pt")
+    assert update_label(better) == "trained"
+    far = judged(broken, good, keep="ground_truth", ds=moved_ground_truth(tiny_dataset(work, config), 100.0))
+    assert not far["kept"] and far["keep_scores"]["update"]["agreeing"] == 0
+    with pytest.raises(ValueError, match="keep: ground_truth needs the true pose of every validation image"):
+        ds = tiny_dataset(work, config)
+        ds.queries["night"] = [replace(v, pose=None) for v in ds.queries["night"]]
+        judged(broken, good, keep="ground_truth", ds=ds)

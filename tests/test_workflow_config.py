@@ -72,6 +72,27 @@ def test_dry_run_on_an_aachen_layout(tmp_path):
     assert out.count("rule adapt:") == 2 and out.count("rule localize:") == 3  # finetune, ours; + pretrained
 
 
+def test_a_keep_rule_that_needs_ground_truth_is_refused_before_any_job_where_there_is_none(tmp_path):
+    """Aachen's night queries have no public poses: a stream judged by them is refused by
+    name when the DAG is built; judged by its labels (keep: localization) it runs, its
+    updates reading the map and the retrieved pairs."""
+    write_aachen_layout(tmp_path / "datasets" / "aachen", with_gt=False)
+    streams = {"online": {"start": "ours"}, "online-steps": {"start": "ours", "accept": "none", "follows": "online"}}
+
+    def dry_run(keep):
+        config = {"datasets": {"aachen": {"type": "aachen", "root": "datasets/aachen"}},
+                  "online": {"seeds": [0], "streams": {n: dict(s, keep=keep) for n, s in streams.items()}}}
+        return snakemake(tmp_path, write_config(tmp_path / "config.yaml", config), "results/aachen/online.csv")
+
+    r = dry_run("ground_truth")
+    assert r.returncode != 0 and not (tmp_path / "results").exists()
+    assert "online stream online: keep: ground_truth" in r.stdout + r.stderr and "aachen has no ground truth" in r.stdout + r.stderr
+    r = dry_run("localization")
+    assert r.returncode == 0, r.stderr[-3000:]
+    adapt = [block for block in (r.stdout + r.stderr).split("\n\n") if "rule online_adapt:" in block]
+    assert adapt and all("results/aachen/sfm/xfeat" in b and "results/aachen/pairs/queries.txt" in b for b in adapt)
+
+
 def test_missing_dataset_names_the_files_to_place(tmp_path):
     cfg = write_config(tmp_path / "config.yaml", {"datasets": {"aachen": {"type": "aachen", "root": "datasets/aachen"}}})
     r = snakemake(tmp_path, cfg, "results/aachen/splits.csv")

@@ -138,7 +138,8 @@ def replay_repeats(accepted: int, replayed: int, share: float | None) -> int:
 def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method: MethodSpec, device: str, seed: int,
                 steps: int, accept: str, previous: Path | None, rounds: list[Path], fewshot: Path | None,
                 fewshot_shots: tuple[int, int] | None, split: Path | None, statistics: Path | None, features: Path,
-                model: Path, log: Path, fewshot_share: float | None, followed: tuple[str, bool] | None = None) -> Path:
+                model: Path, log: Path, fewshot_share: float | None, followed: tuple[str, bool] | None = None,
+                keep: str = "matches", judge=None) -> Path:
     """One online update (adaptloc.online): train on from the `previous` checkpoint (None:
     the starting network) on every accepted image of `rounds` (their pseudo-label
     correspondences; the last is this round's) and the `fewshot` correspondences (those of
@@ -148,7 +149,9 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
     `fewshot_share`: the few-shot training pairs are repeated so that they make about that
     share of every epoch (`replay_repeats`; None: every pair once). `followed`: (stream,
     whether its update of this round trained), for the control that follows it: it
-    updates in the rounds that stream updates.
+    updates in the rounds that stream updates. `keep`: the rule that keeps the trained
+    checkpoint or rolls back to the previous network (adaptloc.keep; `judge`, an
+    adaptloc.keep.Judge, for a rule that localizes the validation images).
 
     The weights are `method`'s: numbers as given; 'auto' from its loss `statistics` (a
     stream from a few-shot method), or, for a stream with no labelled image (or whose start
@@ -214,4 +217,41 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
         lambdas = resolve_weights(method.weights, stats, training["weighting"])
     logger.info("%s's loss weights: %s", method.name, ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
     opts = TrainingOptions.from_options(training, backbone_options["max_keypoints"])
-    return train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, dict(provenance, trained=True))
+    previous_state = trainable_state(net)
+    path = train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, dict(provenance, trained=True, keep=keep))
+    if keep == "matches":
+        return path
+    return keep_or_roll_back(net, previous_state, ds, sorted(val_targets), keep, judge, [fewshot, *rounds] if fewshot else rounds,
+                             backbone_options["max_keypoints"], path)
+
+
+def keep_or_roll_back(net, previous_state: dict, ds, names: list[str], keep: str, judge, labelled: list[Path],
+                      max_keypoints: int, model: Path) -> Path:
+    """The keep rule on an update's checkpoint `model` (adaptloc.keep): re-saved as it
+    is, or as the previous network, with both networks' scores on the validation `names`
+    (their labels from the `labelled` correspondences files, or their true poses)."""
+    from .correspondences import read_target_poses
+    from .keep import KEEP_RULES, judge_update
+    from .training import load_trainable, save_trainable, trainable_state
+
+    if keep not in KEEP_RULES:
+        raise ValueError(f"keep must be one of {KEEP_RULES}, got {keep!r}")
+    meta = {k: v for k, v in load_trainable(net, model).items() if k not in ("backbone", "made_with")}
+    if meta["step"] == 0:  # the update kept the previous network already
+        return Path(model)
+    if keep == "ground_truth":
+        reference = {n: ds.view(n).pose for n in names}
+        missing = [n for n, p in reference.items() if p is None]
+        if missing:
+            raise ValueError(f"{ds.name}: keep: ground_truth needs the true pose of every validation image; "
+                             f"{', '.join(missing[:5])} have none: use keep: localization")
+    else:
+        reference = {}
+        for path in labelled:
+            reference |= read_target_poses(path, split="val")
+        reference = {n: reference[n] for n in names}
+    kept, scores = judge_update(net, previous_state, trainable_state(net), ds, names, reference, judge, max_keypoints)
+    if not kept:
+        meta |= dict(step=0, rolled_back_step=meta["step"], reason=f"rolled back by keep: {keep}")
+    save_trainable(model, net.name, trainable_state(net), dict(meta, kept=kept, keep_scores=scores))
+    return Path(model)

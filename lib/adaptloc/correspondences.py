@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 from tqdm import tqdm
 
@@ -170,6 +171,22 @@ def not_adapted_reason(path: Path) -> str | None:
     with open_h5(path) as f:
         reason = f.attrs.get("not_adapted")
     return str(reason) if reason is not None else None
+
+
+def read_target_poses(path: Path, split: str | None = None) -> dict[str, Pose]:
+    """The training pose of each target image of a correspondences file (those in `split`
+    only, if given): the label its pairs were reprojected with."""
+    out = {}
+    with open_h5(path) as f:
+        if "targets" not in f:
+            return out
+
+        def visit(name, g):
+            if isinstance(g, h5py.Group) and "qvec" in g and (split is None or g.attrs["split"] == split):
+                out[name] = Pose.from_qvec(g["qvec"][()], g["tvec"][()])
+
+        f["targets"].visititems(visit)
+    return out
 
 
 def read_correspondences(path: Path) -> list[PairCorrespondences]:

@@ -38,6 +38,8 @@ validation matches with the previous network as step 0 (adaptloc.training), what
 method's own `select_by`, so an update that makes the matching metric worse is not kept. Validation images are the few-shot ones, or, for a
 stream with no labelled image, a seeded `pseudo_validation` share of the accepted images
 that is never trained on (a label-free checkpoint rule: pseudo-labels judge the update).
+A stream's `keep` rule may then roll the update back by how it localizes those validation
+images (adaptloc.keep).
 """
 from __future__ import annotations
 
@@ -74,6 +76,7 @@ class Stream:
     labels: str  # estimated | ground_truth (the oracle)
     accept: str = "rule"  # rule | none (the control) | all (the transductive ceiling)
     follows: str | None = None  # the stream (at this seed) whose accepted queries, round by round, this one takes
+    keep: str = "matches"  # the rule that keeps an update or rolls back (adaptloc.keep)
 
     @property
     def needs_ground_truth(self) -> bool:
@@ -344,7 +347,7 @@ def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame
     row = dict(stream=stream, condition=condition, round=round_, queries=len(acceptance), localized=int(acceptance.localized.sum()),
                accepted=len(acc), accepted_right=right if len(known) else math.nan,
                accepted_wrong=len(known) - right if len(known) else math.nan,
-               update="trained" if model_meta.get("trained", True) else f"none: {model_meta.get('reason', 'network kept')}",
+               update=update_label(model_meta),
                kept_step=math.nan, val_matches=math.nan, val_cosine=math.nan, train_images=math.nan)
     row["kept_step"] = model_meta.get("step", math.nan) if model_meta.get("trained", True) else math.nan
     row["train_images"] = model_meta.get("train_images", math.nan)
@@ -358,6 +361,18 @@ def round_row(stream: str, condition: str, round_: int, acceptance: pd.DataFrame
     return row
 
 
+def update_label(meta: dict) -> str:
+    """What a round's update did: trained (and kept), rolled back by the keep rule (with
+    both networks' validation images localized), or none and why."""
+    if not meta.get("trained", True):
+        return f"none: {meta.get('reason', 'network kept')}"
+    if meta.get("kept", True):
+        return "trained"
+    s = meta["keep_scores"]
+    return (f"rolled back ({meta['reason']}): step {meta['rolled_back_step']} localizes {s['update']['agreeing']} of "
+            f"{s['update']['images']} validation images, the previous network {s['previous']['agreeing']}")
+
+
 def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, ground_truth: bool = True,
                     dataset: str = "") -> dict[str, Stream]:
     """Every stream of `online.streams` at every seed of `online.seeds`: '{name}' at the
@@ -365,7 +380,10 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, grou
     start method's run at the same seed (a seeds-sweep method, '{start}-seed{s}'); a
     stream that `follows` another follows it at the same seed. Without `ground_truth` (a
     dataset whose target queries have no true poses) the streams that read it (the
-    oracle, the ceiling) are left out, with one log line."""
+    oracle, the ceiling) are left out, with one log line (a keep rule that reads it is
+    refused where the stream's jobs are asked for: `check_keep`)."""
+    from .keep import KEEP_RULES
+
     out = {}
     streams = online.get("streams") or {}
     for name, c in streams.items():
@@ -385,6 +403,12 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, grou
                 raise StreamError(f"online.streams.{name}: a stream that follows {follows!r} by its rule takes the queries "
                                   f"{follows!r} accepted, which it may not have localized itself: give it labels: "
                                   "ground_truth (the oracle) or accept: none (the control)")
+        keep = c.get("keep", "matches")
+        if keep not in KEEP_RULES:
+            raise StreamError(f"online.streams.{name}.keep: {keep!r} is not a keep rule ({', '.join(KEEP_RULES)})")
+        if follows is not None and keep != streams[follows].get("keep", "matches"):
+            raise StreamError(f"online.streams.{name}: it follows {follows!r}, so it keeps or rolls back its updates by "
+                              f"the same rule; give it keep: {streams[follows].get('keep', 'matches')}")
         for key in ("start", "method"):
             if c[key] not in methods:
                 raise StreamError(f"online.streams.{name}.{key}: {c[key]!r} is not a method in config.yaml "
@@ -410,8 +434,17 @@ def resolve_streams(online: dict, methods: dict[str, dict], base_seed: int, grou
                                   f"add {s} to sweeps.seeds")
             stream = name if s == base_seed else f"{name}-seed{s}"
             leader = None if c.get("follows") is None else c["follows"] if s == base_seed else f"{c['follows']}-seed{s}"
-            out[stream] = Stream(stream, start, trained, c["method"], s, c["labels"], accept_mode, leader)
+            out[stream] = Stream(stream, start, trained, c["method"], s, c["labels"], accept_mode, leader, keep)
     return out
+
+
+def check_keep(stream: Stream, dataset: str, ground_truth: bool) -> None:
+    """A keep rule that reads ground truth (`keep: ground_truth`) is refused, by name, on a
+    dataset without it (asked for when the DAG is built, so before any job starts)."""
+    if stream.keep == "ground_truth" and not ground_truth:
+        raise StreamError(f"online stream {stream.name}: keep: ground_truth judges each update against the validation "
+                          f"images' true poses, and {dataset} has no ground truth for its target queries; give the "
+                          "stream keep: localization (their registered or accepted poses) or leave it out of online.streams")
 
 
 def order_file(online: dict, dataset: str) -> str | None:

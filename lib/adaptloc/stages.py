@@ -664,11 +664,14 @@ def followed_updated(stream: dict, followed: Path | None) -> tuple[str, bool] | 
 def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method: dict, stream: dict, device: str,
                  previous: Path | None, rounds: list[Path], fewshot: Path | None, fewshot_shots: list[int] | None,
                  split: Path | None, statistics: Path | None, features: Path, followed: Path | None, threads: int,
-                 model: Path, log: Path) -> Path:
+                 model: Path, log: Path, judge: dict | None = None) -> Path:
     """One update of the stream after a round (adaptloc.adaptation.train_round); a control
-    that follows a stream updates where it did (`followed`: its checkpoint of the round)."""
+    that follows a stream updates where it did (`followed`: its checkpoint of the round).
+    `judge`: for a keep rule that localizes the validation images, the map, retrieved pairs
+    and the query chain's options (adaptloc.keep.Judge's fields)."""
     fix_threads(threads)
     from .adaptation import train_round
+    from .keep import Judge
     from .methods import MethodSpec
 
     return train_round(dataset=dataset, backbone=backbone, backbone_options=backbone_options,
@@ -676,7 +679,8 @@ def online_adapt(*, dataset: dict, backbone: str, backbone_options: dict, method
                        accept=stream["accept"], previous=previous, rounds=rounds, fewshot=fewshot,
                        fewshot_shots=tuple(fewshot_shots) if fewshot_shots else None, split=split, statistics=statistics,
                        features=features, model=model, log=log, fewshot_share=stream.get("fewshot_share"),
-                       followed=followed_updated(stream, followed))
+                       followed=followed_updated(stream, followed), keep=stream.get("keep", "matches"),
+                       judge=Judge(**dict(judge, agreement=tuple(judge["agreement"]))) if judge else None)
 
 
 def online_poses(*, parts: list[Path], output: Path) -> Path:

@@ -8,7 +8,7 @@ from adaptloc.config import canonical
 from adaptloc.datasets.manifest import fingerprint
 from adaptloc.datasets.ground_truth import ground_truth_expected
 from adaptloc.datasets.synthetic.options import check_target_conditions
-from adaptloc.online import check_stream_order, order_file, resolve_streams
+from adaptloc.online import check_keep, check_stream_order, order_file, resolve_streams
 from adaptloc.io.colmap import has_model
 from adaptloc.shards import shard_names
 from adaptloc.comparison import default_pairs
@@ -374,8 +374,8 @@ def stream_param(*keys):
     the resolved stream (seed, labels, validation)."""
 
     def param(w):
-        s = STREAMS[w.dataset][w.stream]
-        own = dict(seed=s.seed, labels=s.labels, validation=s.validation, accept=s.accept, follows=s.follows,
+        s = stream_of(w)
+        own = dict(seed=s.seed, labels=s.labels, validation=s.validation, accept=s.accept, follows=s.follows, keep=s.keep,
                    order=order_file(ONLINE, w.dataset))
         # the control replays only few-shot pairs, never by share: the share does not rerun it
         unread = {"fewshot_share"} if s.accept == "none" else set()
@@ -386,6 +386,33 @@ def stream_param(*keys):
 
 
 NAMES = ("rounds", "order_seed", "order")  # what a batch's queries depend on
+
+
+def stream_of(w):
+    """The resolved stream of a job; a keep rule that reads ground truth the dataset lacks
+    is refused here, when the DAG is built (adaptloc.online.check_keep)."""
+    s = STREAMS[w.dataset][w.stream]
+    check_keep(s, w.dataset, scored(w.dataset))
+    return s
+
+
+def keep_judge(w):
+    """For a keep rule that localizes the validation images: the query chain's options
+    (adaptloc.keep.Judge, less its files, which are the rule's inputs); else None."""
+    if stream_of(w).keep == "matches":
+        return None
+    m, loc = config["matching"], config["localization"]
+    return canonical(dict(num_pairs=loc["num_pairs"], matcher=m["method"], min_similarity=m["min_similarity"],
+                          map_keypoints_only=m["map_keypoints_only"], max_keypoints=m["query_max_keypoints"],
+                          ransac_max_error=loc["ransac_max_error"], min_inliers=ONLINE["min_inliers"],
+                          agreement=ONLINE["agreement"]))
+
+
+def keep_files(w):
+    """The map and the retrieved pairs a keep rule that localizes reads (none for `matches`)."""
+    if stream_of(w).keep == "matches":
+        return {}
+    return dict(judge_model=learned_map(w), judge_pairs=f"results/{w.dataset}/pairs/queries.txt")
 
 
 def stream_models(w, before: int):
@@ -472,6 +499,7 @@ def online_runs(w):
     and the methods they start from at the same seeds."""
     d, runs, starts = w.dataset, [], {}
     for s in STREAMS[d].values():
+        check_keep(s, d, scored(d))
         family = stream_family(s.name)
         base = f"results/{d}/online/{s.name}"
         runs.append(dict(label=family, scored="on arrival", seed=s.seed, recall=f"{base}/recall.csv", errors=f"{base}/errors.csv"))

@@ -119,6 +119,7 @@ rule online_labels:
 
 rule online_adapt:
     input:
+        unpack(keep_files),  # the map and the pairs a keep rule that localizes reads
         dataset=manifest("queries"),
         previous=previous_model,
         rounds=replayed_labels,
@@ -132,7 +133,8 @@ rule online_adapt:
         log="results/{dataset}/online/{stream}/round{round}/{condition}/training_log.csv",
     params:
         dataset=dataset_params,
-        stream=stream_param("seed", "steps", "accept", "fewshot_share", "follows"),
+        stream=stream_param("seed", "steps", "accept", "fewshot_share", "follows", "keep"),
+        judge=keep_judge,
         backbone=learned_backbone,
         backbone_options=learned_backbone_options,
         method=lambda w: canonical(SPECS[w.dataset][STREAMS[w.dataset][w.stream].method].param()),

@@ -496,8 +496,12 @@ properties:
           the start's few-shot images alone) or all (every query with its true pose: the transductive
           ceiling, with labels ground_truth); follows: another stream of the rule whose decisions this one takes,
           round by round, so that the two differ in one thing (the oracle accepts the queries it accepted, the
-          control updates in the rounds it updates). Streams that read ground truth are left out for a dataset
-          without it
+          control updates in the rounds it updates); keep: the rule that keeps each update's checkpoint or rolls
+          back to the previous network: matches (the checkpoint of most correct validation matches, the previous
+          network as step 0), localization (kept only if it localizes the validation images better than the
+          previous network, against their registered or accepted poses) or ground_truth (the same against their
+          true poses: the keep rule's oracle, refused for a dataset without ground truth; adaptloc.keep). Streams
+          that read ground truth for their labels are left out for a dataset without it
         type: object
         additionalProperties:
           type: object
@@ -509,6 +513,7 @@ properties:
             labels: {enum: [estimated, ground_truth], default: estimated}
             accept: {enum: [rule, none, all], default: rule}
             follows: {type: [string, "null"], default: null}
+            keep: {enum: [matches, localization, ground_truth], default: matches}
         default:
           online: {start: ours, method: ours, labels: estimated, accept: rule}
           online-steps: {start: ours, method: ours, labels: estimated, accept: none, follows: online}

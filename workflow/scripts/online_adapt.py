@@ -10,4 +10,5 @@ with log_to_file(snakemake.log[0]):
                  fewshot=i.fewshot[0] if i.fewshot else None, fewshot_shots=p.fewshot_shots,
                  split=i.split[0] if i.split else None, statistics=i.statistics[0] if i.statistics else None,
                  features=i.features, followed=i.followed[0] if i.followed else None, threads=job_threads(snakemake),
-                 model=o.model, log=o.log)
+                 model=o.model, log=o.log,
+                 judge=dict(p.judge, model=i.judge_model, pairs=i.judge_pairs, db=i.features) if p.judge else None)
