@@ -236,6 +236,8 @@ def keep_or_roll_back(net, previous_state: dict, ds, names: list[str], keep: str
 
     if keep not in KEEP_RULES:
         raise ValueError(f"keep must be one of {KEEP_RULES}, got {keep!r}")
+    if judge is None:
+        raise ValueError(f"keep: {keep} localizes the validation images: give it the map, pairs and options (a Judge)")
     meta = {k: v for k, v in load_trainable(net, model).items() if k not in ("backbone", "made_with")}
     if meta["step"] == 0:  # the update kept the previous network already
         return Path(model)
