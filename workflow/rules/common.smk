@@ -397,8 +397,8 @@ def stream_of(w):
 
 
 def keep_judge(w):
-    """For a keep rule that localizes the validation images: the query chain's options
-    (adaptloc.keep.Judge, less its files, which are the rule's inputs); else None."""
+    """The query chain's options for a keep that localizes the validation images
+    (adaptloc.keep.Judge, less its files, which are inputs); None for `matches`."""
     if stream_of(w).keep == "matches":
         return None
     m, loc = config["matching"], config["localization"]
