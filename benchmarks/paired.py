@@ -23,13 +23,20 @@ from adaptloc.comparison import compare, comparison_markdown, correctness
 from adaptloc.config import load_config
 
 
-def parse_runs(items: list[str]) -> dict[str, list[pd.DataFrame]]:
+def parse_runs(items: list[str], conditions: list[str] | None = None) -> dict[str, list[pd.DataFrame]]:
+    """Each run's frames; with `conditions`, only those conditions' queries (runs that
+    scored other conditions beside them compare on the ones they share)."""
     runs: dict[str, list[pd.DataFrame]] = {}
     for item in items:
         name, sep, path = item.partition("=")
         if not sep or not Path(path).is_file():
             sys.exit(f"--run {item}: give name=path of an errors.csv that exists")
-        runs.setdefault(name, []).append(pd.read_csv(path))
+        frame = pd.read_csv(path)
+        if conditions:
+            frame = frame[frame.condition.isin(conditions)].reset_index(drop=True)
+            if frame.empty:
+                sys.exit(f"--run {item}: no query of {', '.join(conditions)} in it")
+        runs.setdefault(name, []).append(frame)
     return runs
 
 
@@ -52,8 +59,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--pair", action="append", required=True, help="method:baseline, two run names")
     parser.add_argument("--title", required=True, help="what the runs are (dataset, seeds, how scored)")
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--condition", action="append", help="compare only this condition's queries (repeatable)")
     args = parser.parse_args(argv)
-    runs = parse_runs(args.run)
+    runs = parse_runs(args.run, args.condition)
     pairs = [tuple(p.split(":", 1)) for p in args.pair]
     unknown = {n for p in pairs for n in p} - set(runs)
     if unknown or any(len(p) != 2 for p in pairs):

@@ -139,3 +139,13 @@ def test_paired_script_compares_runs_from_their_errors_files(tmp_path):
     text = out.read_text()
     assert "| a | 1 | night (20) | 75.0 | 75.0 | 75.0 |" in text and "| b | 1 | night (20) | 50.0 | 50.0 | 50.0 |" in text
     assert "| a | b | night (20) | +25.0 [" in text and "(5 gained, 0 lost" in text
+    # a run that scored another condition too compares on the one named
+    other = pd.read_csv(tmp_path / "a.csv").assign(condition="dusk", name=lambda f: f.name.str.replace("night", "dusk"))
+    pd.concat([pd.read_csv(tmp_path / "a.csv"), other]).to_csv(tmp_path / "both.csv", index=False)
+    argv = ["--run", f"a={tmp_path / 'both.csv'}", "--run", f"b={tmp_path / 'b.csv'}", "--pair", "a:b", "--title", "t",
+            "--out", str(out)]
+    r = subprocess.run([sys.executable, str(script), *argv], capture_output=True, text=True)
+    assert r.returncode != 0 and "no error row" in r.stderr
+    r = subprocess.run([sys.executable, str(script), *argv, "--condition", "night"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "| a | b | night (20) | +25.0 [" in out.read_text() and "dusk" not in out.read_text().split("`")[-1]
