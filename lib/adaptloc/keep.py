@@ -13,7 +13,7 @@ the previous network (adaptloc.training). A stream's `keep` rule then decides:
   matches can rise while recall does not;
 - `ground_truth`: the same against the validation images' true poses, the oracle of the
   keep rule (what a judge whose labels are all right keeps). A dataset without ground
-  truth refuses it before any job starts (adaptloc.online.resolve_streams).
+  truth refuses it before any job starts (adaptloc.online.check_keep).
 
 The validation images are localized as the query chain localizes: the same features,
 matcher, retrieved pairs and PnP against the fixed map.
