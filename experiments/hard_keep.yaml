@@ -1,5 +1,5 @@
-# The keep rule on the hard development benchmark (docs/results.md, "The hard benchmark:
-# the few-shot set and the losses"; adaptloc.keep): each stream beside the same stream
+# The keep rule on the hard development benchmark (docs/results.md,
+# "Headroom per condition and the hard benchmark"; adaptloc.keep): each stream beside the same stream
 # judged by how its updates localize the validation images instead of by their matches,
 # differing in `keep` alone. Merged over config.yaml:
 #

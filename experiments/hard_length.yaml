@@ -1,5 +1,5 @@
-# Candidate for the losses on the hard benchmark (docs/results.md, "The hard benchmark:
-# the few-shot set and the losses"): a training length that follows validation instead of
+# Candidate for the losses on the hard benchmark (docs/results.md,
+# "Headroom per condition and the hard benchmark"): a training length that follows validation instead of
 # the fixed 150 steps, for both trained methods (each differs from its default in that
 # alone). Merged over config.yaml:
 #
