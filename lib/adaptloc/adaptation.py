@@ -217,7 +217,7 @@ def train_round(*, dataset: dict, backbone: str, backbone_options: dict, method:
         lambdas = resolve_weights(method.weights, stats, training["weighting"])
     logger.info("%s's loss weights: %s", method.name, ", ".join(f"{n} = {w:.4g}" for n, w in lambdas.items()))
     opts = TrainingOptions.from_options(training, backbone_options["max_keypoints"])
-    previous_state = trainable_state(net)
+    previous_state = trainable_state(net) if keep != "matches" else None  # what a roll-back returns to
     path = train(net, train_pairs, val_pairs, cache, lambdas, opts, model, log, dict(provenance, trained=True, keep=keep))
     if keep == "matches":
         return path

@@ -78,26 +78,42 @@ class Judge:
     agreement: tuple[float, float]
 
 
-def localize_validation(extractor, dataset, names: list[str], judge: Judge, device, workdir: Path) -> list:
-    """The validation images `names` localized with `extractor` as the query chain does."""
+@dataclass(frozen=True)
+class JudgeMap:
+    """What both networks' localizations share, read once per judged update: the map
+    index, the validation images' retrieved pairs and the map keypoints matched onto."""
+
+    index: object  # adaptloc.localization.MapIndex
+    pairs: dict[str, list[str]]
+    candidates: dict | None
+
+
+def load_judge_map(judge: Judge, dataset, names: list[str]) -> JudgeMap:
     import pycolmap
 
-    from .features import extract_features
     from .io.pairs import read_pairs
-    from .localization import MapIndex, localize_queries, map_keypoints
+    from .localization import MapIndex, map_keypoints
+    from .pairs import pairs_by_query
+
+    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(judge.model)), dataset.units_per_metre)
+    retrieved = pairs_by_query(read_pairs(judge.pairs), judge.num_pairs)
+    return JudgeMap(index, {n: retrieved.get(n, []) for n in names},
+                    map_keypoints(judge.model) if judge.map_keypoints_only else None)
+
+
+def localize_validation(extractor, dataset, names: list[str], judge: Judge, shared: JudgeMap, device, workdir: Path) -> list:
+    """The validation images `names` localized with `extractor` as the query chain does."""
+    from .features import extract_features
+    from .localization import localize_queries
     from .matching import match_features
-    from .pairs import pairs_by_query, top_pairs
 
     features, matches = workdir / "features.h5", workdir / "matches.h5"
     extract_features(extractor, dataset.image_root, names, features, attrs=dict(images="keep rule: validation"))
-    retrieved = read_pairs(judge.pairs)
-    match_features(features, top_pairs(retrieved, set(names), judge.num_pairs), matches, method=judge.matcher,
+    match_features(features, [(q, r) for q in names for r in shared.pairs[q]], matches, method=judge.matcher,
                    min_similarity=judge.min_similarity, device=device, features_path1=judge.db,
-                   candidates1=map_keypoints(judge.model) if judge.map_keypoints_only else None,
-                   max_keypoints0=judge.max_keypoints)
-    index = MapIndex.from_reconstruction(pycolmap.Reconstruction(str(judge.model)), dataset.units_per_metre)
-    return localize_queries([dataset.view(n) for n in names], pairs_by_query(retrieved, judge.num_pairs), features, matches,
-                            judge.db, index, {}, ransac_max_error=judge.ransac_max_error, min_inliers=0, fallback="none")
+                   candidates1=shared.candidates, max_keypoints0=judge.max_keypoints)
+    return localize_queries([dataset.view(n) for n in names], shared.pairs, features, matches, judge.db, shared.index, {},
+                            ransac_max_error=judge.ransac_max_error, min_inliers=0, fallback="none")
 
 
 def judge_update(net, previous_state: dict, update_state: dict, dataset, names: list[str], reference: dict[str, Pose],
@@ -107,13 +123,14 @@ def judge_update(net, previous_state: dict, update_state: dict, dataset, names: 
     leaves `net` in the state kept. Returns (kept, what the checkpoint records)."""
     from .backbones import LearnedExtractor
 
-    scores = {}
+    scores, shared = {}, load_judge_map(judge, dataset, names)
     with tempfile.TemporaryDirectory(prefix="keep-") as tmp:
         for which, state in (("previous", previous_state), ("update", update_state)):
             net.trainable_module().load_state_dict(state)
             work = Path(tmp) / which
             work.mkdir()
-            results = localize_validation(LearnedExtractor(net, max_keypoints), dataset, names, judge, net.device, work)
+            results = localize_validation(LearnedExtractor(net, max_keypoints), dataset, names, judge, shared, net.device,
+                                          work)
             scores[which] = score_localization(results, reference, min_inliers=judge.min_inliers, agreement=judge.agreement,
                                                units_per_metre=dataset.units_per_metre)
     kept = scores["update"].beats(scores["previous"])
