@@ -4,7 +4,8 @@
 # (online.pseudo_validation), then every test query relocalized with it. The start has no
 # few-shot images, so the judge is those held-out labelled queries, not a few-shot
 # validation set (experiments/headroom.yaml starts from `ours` and its 4 images on the hard
-# benchmark; docs/results.md). Merged over config.yaml, after experiments/final.yaml's run:
+# benchmark; docs/results.md). Merged over config.yaml, a run of its own (its online.csv and
+# report/online.md replace those of experiments/final.yaml's run: copy them aside):
 #
 #   .venv/bin/snakemake --cores 2 results/hard_test/online.csv --configfile config.yaml experiments/ceiling.yaml
 #
